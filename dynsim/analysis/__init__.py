@@ -1,0 +1,1 @@
+"""Analyses read solutions and equilibria; they never re-implement physics."""

@@ -1,0 +1,103 @@
+"""Command line: ``dynsim run``, ``dynsim scenes``, ``dynsim keys``.
+
+Exit status: 0 success, 2 bad scene or bad arguments (nothing is written), 1 a run that failed (for example a
+solver failure, whose message names the time, the state and a hint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import builtin
+from .errors import DynsimError, SceneError
+from .params import describe_fields
+from .scene import SECTIONS, Branch
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="dynsim",
+        description="Circuit-level dynamic simulator for dielectric elastomer actuators. A scene (TOML) states "
+                    "the device, materials, electrodes, drive, load and the analysis; see docs/scenes.md.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run the analysis a scene asks for and write its data, plots and summary.json",
+                       description="Run SCENE (a TOML file, or the name of a built-in scene from 'dynsim scenes'). "
+                                   "Writes DIR/summary.json (scalar results and the resolved parameters), CSV files "
+                                   "with units in the column names, and PNG plots. A bad scene exits with status 2 "
+                                   "and writes nothing.")
+    r.add_argument("scene", help="scene TOML file or built-in scene name")
+    r.add_argument("--out", "-o", required=True, type=Path, help="output directory (created if missing)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sub.add_parser("scenes", help="list the built-in example scenes",
+                   description="List the built-in example scenes with their descriptions and file paths.")
+    k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
+                       description="Document the scene format: every section and key, default, valid range.")
+    k.add_argument("section", nargs="?", choices=[*SECTIONS, "branch"], help="only this section")
+    k.add_argument("--markdown", action="store_true", help="print as Markdown tables (docs/scenes.md)")
+    return p
+
+
+def _cmd_scenes() -> int:
+    for name in builtin.names():
+        print(f"{name:32s} {builtin.describe(name)}")
+        print(f"{'':32s} {builtin.path(name)}")
+    return 0
+
+
+def _cmd_keys(section: str | None, markdown: bool = False) -> int:
+    items = {**SECTIONS, "branch": Branch}
+    for name, cls in items.items():
+        if section and name != section:
+            continue
+        title = f"[{name}]" if name != "branch" else "[[elastomer.branches]]"
+        if markdown:
+            print(f"### `{title}`\n\n| key | default | valid | meaning |\n|---|---|---|---|")
+            for key, default, valid, doc in describe_fields(cls):
+                print(f"| `{key}` | `{default}` | {valid} | {doc} |")
+        else:
+            print(title)
+            for key, default, valid, doc in describe_fields(cls):
+                print(f"  {key:28s} default {default:12s} {valid:40s} {doc}")
+        print()
+    return 0
+
+
+def _cmd_run(args) -> int:
+    try:
+        scene = builtin.load(args.scene)
+        if args.no_plots:
+            scene.outputs.plots = False
+    except SceneError as exc:
+        print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
+        return 2
+    from .jobs import run_scene
+
+    try:
+        summary = run_scene(scene, args.out)
+    except SceneError as exc:
+        print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
+        return 2
+    except DynsimError as exc:
+        print(f"dynsim: run failed: {exc}", file=sys.stderr)
+        return 1
+    print(f"dynsim: {scene.name} ({scene.analysis.kind}) -> {args.out}/summary.json")
+    for key in ("emi", "snap"):
+        if key in summary:
+            print(f"  {key}: {summary[key]}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "scenes":
+        return _cmd_scenes()
+    if args.command == "keys":
+        return _cmd_keys(args.section, args.markdown)
+    return _cmd_run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

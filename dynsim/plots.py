@@ -1,0 +1,80 @@
+"""Plots. matplotlib is imported inside each function, never at import time. Each takes ``ax=`` and
+returns the figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _axes(ax=None):
+    import matplotlib
+
+    if ax is None:
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+        return fig, ax
+    return ax.figure, ax
+
+
+def save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_quasistatic(result, ax=None, title: str = ""):
+    """Stretch against voltage, stable branch solid, unstable dashed, EMI and snap marked."""
+    import numpy as np
+
+    fig, ax = _axes(ax)
+    v, lam, stable = result.voltage_V, result.stretch, result.stable
+    vk = v / 1e3
+    ax.plot(np.where(stable, vk, np.nan), lam, "C0-", label="stable equilibrium")
+    ax.plot(np.where(~stable, vk, np.nan), lam, "C0--", label="unstable (voltage control)")
+    if result.emi is not None:
+        e = result.emi
+        ax.plot([e.voltage_V / 1e3], [e.stretch], "rx", ms=10, mew=2,
+                label=f"EMI: {e.voltage_V:.0f} V, stretch {e.stretch:.4f}")
+        if result.snap is not None and result.snap.stretch is not None:
+            ax.annotate("", xy=(e.voltage_V / 1e3, result.snap.stretch), xytext=(e.voltage_V / 1e3, e.stretch),
+                        arrowprops=dict(arrowstyle="->", color="r", ls=":"))
+            ax.plot([e.voltage_V / 1e3], [result.snap.stretch], "ro", mfc="none",
+                    label=f"snaps to stretch {result.snap.stretch:.4f}")
+    ax.set_xlabel("voltage per layer [kV]")
+    ax.set_ylabel("stretch lambda1 [-]")
+    ax.set_title(title or "relaxed equilibrium")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def plot_blocking(result, ax=None):
+    """Blocking stress against voltage at the clamp stretch."""
+    fig, ax = _axes(ax)
+    ax.plot(result.blocking_voltage_V / 1e3, result.blocking_stress_Pa / 1e3)
+    ax.set_xlabel("voltage per layer [kV]")
+    ax.set_ylabel(f"blocking stress at stretch {result.blocking_stretch:g} [kPa]")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_timeseries(t_s, series: dict, ax=None, xlabel: str = "time [s]"):
+    """Several named time series on stacked axes (one per entry)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    n = len(series)
+    fig, axes = plt.subplots(n, 1, figsize=(6.4, 2.2 * n + 0.6), sharex=True, constrained_layout=True)
+    axes = [axes] if n == 1 else list(axes)
+    for a, (name, y) in zip(axes, series.items()):
+        a.plot(t_s, y)
+        a.set_ylabel(name)
+        a.grid(True, alpha=0.3)
+    axes[-1].set_xlabel(xlabel)
+    return fig

@@ -1,0 +1,59 @@
+"""The command line on the built-in scenes: files written, the seed's instability reproduced."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+
+from dynsim import builtin
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "dynsim.cli", *args], capture_output=True, text=True)
+
+
+def test_scenes_lists_builtin_scenes():
+    p = run("scenes")
+    assert p.returncode == 0
+    for name in builtin.names():
+        assert name in p.stdout
+    assert "seed_emi" in p.stdout
+
+
+def test_help_explains_options():
+    p = run("run", "--help")
+    assert p.returncode == 0 and "--out" in p.stdout and "status 2" in p.stdout
+
+
+def test_run_seed_emi_writes_summary_csv_and_plots(tmp_path):
+    p = run("run", "seed_emi", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    emi = summary["emi"]
+    assert set(emi) >= {"voltage_V", "stretch", "nominal_field_V_per_m", "phi_nondim"}
+    assert abs(emi["stretch"] - 4 ** (1 / 6)) < 1e-8
+    assert abs(emi["phi_nondim"] - 0.6874) < 1e-4
+    H = summary["parameters"]["device"]["layer_thickness_m"]
+    assert math.isclose(emi["nominal_field_V_per_m"], emi["voltage_V"] / H, rel_tol=1e-12)
+    curve = np.genfromtxt(tmp_path / "curve.csv", delimiter=",", names=True)
+    assert "voltage_V" in curve.dtype.names and "stretch" in curve.dtype.names
+    assert curve["voltage_V"].max() <= 2 * emi["voltage_V"] * (1 + 1e-9)
+    for png in ("stretch_vs_voltage.png", "blocking_stress.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_monotonic_scene_reports_null_emi(tmp_path):
+    p = run("run", "pure_shear_silicone", "--out", str(tmp_path), "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["emi"] is None
+
+
+def test_docs_scene_table_is_current():
+    from pathlib import Path
+
+    p = run("keys", "--markdown")
+    assert p.returncode == 0
+    doc = (Path(__file__).parent.parent / "docs" / "scenes.md").read_text()
+    assert p.stdout.strip() in doc, "docs/scenes.md is stale: regenerate it with `dynsim keys --markdown`"
