@@ -142,7 +142,31 @@ class Analysis:
     t_end_s: float = param(0.01, unit="s", lo=0.0, lo_open=True, doc="transient: end time")
     segments: int = param(16, lo=1, hi=100000, doc="transient: electrode segments N")
     rtol: float = param(1e-6, lo=1e-14, hi=1e-2, doc="transient: relative tolerance")
-    output_points: int = param(1000, lo=2, hi=10**7, doc="transient: samples written")
+    output_points: int = param(1000, lo=2, hi=10**7, doc="transient: samples written (resampled from the steps)")
+    electrode_model: str = param("ladder", choices=("ladder", "lumped"),
+                                 doc="ladder: N midpoint segments; lumped: one segment with R/3 (needs segments = 1)")
+    ledger: bool = param(True, doc="transient: integrate the energy ledger (MODEL.md section 9)")
+    linear_solver: str = param("auto", choices=("auto", "dense", "band", "sparse"),
+                               doc="Jacobian storage (auto: the plan chooses by size)")
+    max_order: int = param(5, lo=1, hi=5, doc="highest BDF order IDA may use")
+    max_step_s: float = param(0.0, unit="s", lo=0.0, doc="largest step IDA may take (0: unbounded)")
+    atol_stretch: float | None = param(None, lo=0.0, lo_open=True, kind=float,
+                                       doc="accuracy target on the stretch (default: rtol x 0.1 x estimated swing)")
+    atol_voltage_V: float | None = param(None, unit="V", lo=0.0, lo_open=True, kind=float,
+                                         doc="accuracy target on segment voltages (default: rtol x peak drive)")
+    atol_current_A: float | None = param(None, unit="A", lo=0.0, lo_open=True, kind=float,
+                                         doc="accuracy target on the terminal current (default: rtol x current scale)")
+
+
+@dataclass
+class Events:
+    """What a physical event does to a transient run: stop it, flag it and go on, or not watch it."""
+
+    pull_in: str = param("stop", choices=("stop", "flag", "off"),
+                         doc="past the quasi-static EMI stretch with more voltage than equilibrium allows")
+    gent_lock: str = param("stop", choices=("stop", "flag", "off"), doc="I1 - 3 reaches 99 % of Jm")
+    percolation_loss: str = param("stop", choices=("stop", "flag", "off"),
+                                  doc="electrode sheet resistance reaches 1e4 x its rest value")
 
 
 @dataclass
@@ -155,7 +179,7 @@ class Outputs:
 
 SECTIONS: dict[str, type] = {
     "device": Device, "elastomer": Elastomer, "electrodes": Electrodes, "drive": Drive,
-    "load": Load, "membrane": Membrane, "analysis": Analysis, "outputs": Outputs,
+    "load": Load, "membrane": Membrane, "analysis": Analysis, "events": Events, "outputs": Outputs,
 }
 _NESTED = {"elastomer": {"branches": Branch}}
 _PRESETS = {"elastomer": materials.ELASTOMERS, "electrodes": materials.ELECTRODES}
@@ -174,6 +198,7 @@ class Scene:
     load: Load = field(default_factory=Load)
     membrane: Membrane = field(default_factory=Membrane)
     analysis: Analysis = field(default_factory=Analysis)
+    events: Events = field(default_factory=Events)
     outputs: Outputs = field(default_factory=Outputs)
 
     def __post_init__(self) -> None:
@@ -293,12 +318,8 @@ def _check_consistency(s: Scene) -> None:
             within_lock(f"load.stretches[{i}]", lam)
     if s.load.spring_rest_stretch is not None:
         within_lock("load.spring_rest_stretch", s.load.spring_rest_stretch)
-    if s.electrodes.law == "percolation":
-        area0 = mode.area_stretch(s.load.prestretch or 1.0)
-        if area0 >= s.electrodes.density_ratio:
-            raise SceneError("electrodes.density_ratio", s.electrodes.density_ratio,
-                             f"> {area0:.6g}, the in-plane area stretch at the prestretch (else the electrode "
-                             "does not percolate at the start)")
+    if s.analysis.electrode_model == "lumped" and s.analysis.segments != 1:
+        raise SceneError("analysis.segments", s.analysis.segments, "1 when analysis.electrode_model = 'lumped'")
     if s.electrodes.shear_modulus_Pa > 0 and s.electrodes.thickness_m == 0:
         raise SceneError("electrodes.thickness_m", s.electrodes.thickness_m,
                          "> 0 when electrodes.shear_modulus_Pa > 0 (a stiff electrode needs a thickness)")

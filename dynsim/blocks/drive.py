@@ -1,0 +1,148 @@
+"""The drive: a voltage waveform behind a series resistance, with an optional current limit (MODEL.md section 7).
+
+Every waveform is ``bias_V + shape(t)``. Edges are finite (``rise_s``) and every corner is a breakpoint at
+which the integration restarts, because IDA's interpolation and error control assume a smooth right-hand
+side inside a segment.
+
+The drive is a *port* on the electrode line: it delivers the current ``i0`` into the first segment, whose
+voltage is ``v1``, through the series resistance ``R_s`` plus the first link of the line ``r1``:
+
+    i_lin = (v_s(t) - v1) / (R_s + r1),      i0 = i_lin / sqrt(1 + (i_lin / I_lim)**2)
+
+The limiter is a smooth saturation: ``i0 = i_lin`` for ``|i_lin| << I_lim`` and ``|i0| -> I_lim`` beyond.
+A switching converter (a later block) replaces this port with a circuit of its own states.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SceneError
+from ..scene import Drive
+
+
+@dataclass
+class Waveform:
+    """v_s(t) [V] of a :class:`~dynsim.scene.Drive` section."""
+
+    drive: Drive
+
+    def __post_init__(self) -> None:
+        d = self.drive
+        self._user = None
+        if d.waveform == "function":
+            mod, _, attr = (d.function or "").partition(":")
+            try:
+                self._user = getattr(importlib.import_module(mod), attr)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise SceneError("drive.function", d.function, "'module:attribute' of an importable function v(t) [V]",
+                                 str(exc)) from None
+        if d.waveform == "pwl":
+            self._pwl_t = np.asarray(d.times_s, float)
+            self._pwl_v = np.asarray(d.voltages_V, float)
+
+    # -- value ---------------------------------------------------------------------------------------------
+    def __call__(self, t: float) -> float:
+        d = self.drive
+        w = d.waveform
+        if w == "dc":
+            shape = d.amplitude_V
+        elif w in ("step", "ramp"):
+            shape = d.amplitude_V * _ramp01((t - d.start_s) / d.rise_s)
+        elif w == "sine":
+            shape = d.amplitude_V * math.sin(2.0 * math.pi * d.frequency_Hz * t)
+        elif w == "square":
+            shape = d.amplitude_V * self._trapezoid(t)
+        elif w == "staircase":
+            k = math.floor((t - d.start_s) / d.step_duration_s) if t >= d.start_s else -1
+            k = min(k, d.steps - 1)
+            frac = _ramp01((t - d.start_s - max(k, 0) * d.step_duration_s) / d.rise_s) if k >= 0 else 0.0
+            shape = d.step_V * (max(k, 0) + frac) if k >= 0 else 0.0
+        elif w == "pwl":
+            shape = float(np.interp(t, self._pwl_t, self._pwl_v))
+        else:  # function
+            shape = float(self._user(t))
+        return d.bias_V + shape
+
+    def _trapezoid(self, t: float) -> float:
+        """Square/PWM between -1 and +1 with linear edges of rise_s: high for duty * period."""
+        d = self.drive
+        T = 1.0 / d.frequency_Hz
+        tr = min(d.rise_s, 0.25 * T)
+        high = d.duty * T
+        x = (t - d.start_s) % T if t >= d.start_s else None
+        if x is None:
+            return -1.0
+        if x < tr:
+            return -1.0 + 2.0 * x / tr
+        if x < high:
+            return 1.0
+        if x < high + tr:
+            return 1.0 - 2.0 * (x - high) / tr
+        return -1.0
+
+    # -- breakpoints ---------------------------------------------------------------------------------------
+    def breakpoints(self, t_end: float) -> list[float]:
+        """Times in (0, t_end) where the waveform has a corner: the integration restarts there."""
+        d = self.drive
+        w = d.waveform
+        pts: list[float] = []
+        if w in ("step", "ramp"):
+            pts = [d.start_s, d.start_s + d.rise_s]
+        elif w == "square":
+            T = 1.0 / d.frequency_Hz
+            tr = min(d.rise_s, 0.25 * T)
+            k = 0
+            while d.start_s + k * T < t_end:
+                base = d.start_s + k * T
+                pts += [base, base + tr, base + d.duty * T, base + d.duty * T + tr]
+                k += 1
+        elif w == "staircase":
+            for k in range(d.steps):
+                base = d.start_s + k * d.step_duration_s
+                pts += [base, base + d.rise_s]
+        elif w == "pwl":
+            pts = list(self._pwl_t)
+        return sorted({p for p in pts if 0.0 < p < t_end})
+
+    def peak_abs_V(self, t_end: float) -> float:
+        """An upper bound of |v_s| over the run [V], for tolerance scales."""
+        d = self.drive
+        if d.waveform == "pwl":
+            return float(abs(d.bias_V) + np.max(np.abs(self._pwl_v)))
+        if d.waveform == "staircase":
+            return abs(d.bias_V) + abs(d.step_V) * d.steps
+        if d.waveform == "function":
+            ts = np.linspace(0.0, t_end, 1001)
+            return float(max(abs(self(t)) for t in ts))
+        return abs(d.bias_V) + abs(d.amplitude_V)
+
+
+def _ramp01(x: float) -> float:
+    return 0.0 if x <= 0.0 else 1.0 if x >= 1.0 else x
+
+
+@dataclass
+class SourcePort:
+    """The Thevenin port ``i0(t, v1, r1)`` of the module docstring, with its partial derivatives."""
+
+    waveform: Waveform
+    R_s: float
+    I_lim: float | None
+
+    def current(self, t: float, v1: float, r1: float) -> tuple[float, float, float]:
+        """Return ``(i0, di0/dv1, di0/dr1)`` [A, S, A/ohm]."""
+        R = self.R_s + r1
+        i_lin = (self.waveform(t) - v1) / R
+        di_dv, di_dr = -1.0 / R, -i_lin / R
+        if self.I_lim is None:
+            return i_lin, di_dv, di_dr
+        a = i_lin / self.I_lim
+        root = math.sqrt(1.0 + a * a)
+        i0 = i_lin / root
+        g = 1.0 / root**3  # d i0 / d i_lin
+        return i0, g * di_dv, g * di_dr

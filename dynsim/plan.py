@@ -1,0 +1,125 @@
+"""The plan: which blocks a scene needs, at what fidelity, with which tolerances, and why.
+
+Every decision is recorded with its reason so that ``print(plan)`` tells a user what the simulation will
+skip or approximate. "Skip what a scene does not need" lives here: the electrode model and segment count,
+inertia, the ledger quadratures, the Jacobian storage, the events that apply, and the per-state absolute
+tolerances derived from accuracy targets (a current is a small difference of kilovolt nodes, so its target
+sets the voltage tolerance; STACK-NOTES pitfalls 1-3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .analysis.quasistatic import solve_quasistatic
+from .scene import Scene
+from .solve import Tolerances
+from .system import DeaSystem
+
+DENSE_MAX_STATES = 40
+
+
+@dataclass
+class Decision:
+    what: str
+    choice: str
+    reason: str
+
+
+@dataclass
+class Plan:
+    segments: int
+    lumped: bool
+    inertia: bool
+    ledger: bool
+    storage: str
+    events: dict[str, str]
+    pull_in_stretch: float | None
+    stretch_swing: float
+    decisions: list[Decision] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        return "\n".join(f"{d.what:22s} {d.choice:28s} {d.reason}" for d in self.decisions)
+
+    def tolerances(self, scene: Scene, system: DeaSystem) -> Tolerances:
+        """Per-state absolute tolerances from the accuracy targets (defaults relative to rtol)."""
+        a = scene.analysis
+        rtol = a.rtol
+        mech = system.mech
+        V_peak = max(system.waveform.peak_abs_V(a.t_end_s), 1.0)
+        atol_lam = a.atol_stretch or rtol * 0.1 * self.stretch_swing
+        C_tot = system.C0 * system.N
+        R_sq0, _ = system.sheet(system.lam0, system.lam0)
+        R_line0, _ = system.line.line_resistance(R_sq0, 0.0, system.lam0)
+        R_feed = system.port.R_s + system.line.share[0] * R_line0
+        d = scene.drive
+        t_drive = {"sine": 1 / (2 * math.pi * d.frequency_Hz), "square": d.rise_s, "step": d.rise_s,
+                   "ramp": d.rise_s, "staircase": d.rise_s}.get(d.waveform, a.t_end_s / 100.0)
+        tau = max((system.port.R_s + R_line0) * C_tot, t_drive)
+        I_scale = C_tot * V_peak / tau
+        atol_i = a.atol_current_A or rtol * I_scale
+        atol_v = min(a.atol_voltage_V or rtol * V_peak, atol_i * R_feed) if R_feed > 0 else (a.atol_voltage_V or rtol * V_peak)
+        stiff = float(mech.elastic_stiffness(system.lam0)) + sum(mu for mu, _, _ in system.branches) * 4.0
+        omega = max(math.sqrt(max(stiff, 1.0) / mech.inertia), 2 * math.pi / a.t_end_s)
+        E_scale = 0.5 * C_tot * V_peak**2
+        atol = np.empty(system.n)
+        atol[system.iL] = atol_lam
+        if system.iW is not None:
+            atol[system.iW] = atol_lam * omega
+        atol[system.sX] = atol_lam
+        atol[system.sU] = atol_v
+        atol[system.sQ] = 0.01 * rtol * E_scale
+        self.decisions.append(Decision("tolerances", f"rtol {rtol:g}",
+                                       f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
+                                       f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), energy {rtol * E_scale:.3g} J"))
+        return Tolerances(rtol, atol)
+
+
+def make_plan(scene: Scene) -> Plan:
+    """Decide the fidelity of a transient run of ``scene``."""
+    a, mb = scene.analysis, scene.membrane
+    decisions = []
+    lumped = a.electrode_model == "lumped"
+    N = 1 if lumped else a.segments
+    decisions.append(Decision("electrode line", "lumped R/3" if lumped else f"{N} midpoint segments",
+                              "exact at low frequency" if lumped else "second order in 1/N (docs/model.md)"))
+    prescribed = scene.load.kind != "force"
+    inertia = mb.inertia and not prescribed
+    decisions.append(Decision("inertia", "on" if inertia else "off",
+                              "prescribed stretch" if prescribed else "scene membrane.inertia"))
+    decisions.append(Decision("energy ledger", "on" if a.ledger else "off", "scene analysis.ledger"))
+    n_states = N + len(scene.elastomer.branches) + 2 + (6 if a.ledger else 0)
+    if a.linear_solver != "auto":
+        storage, why = a.linear_solver, "scene analysis.linear_solver"
+    elif n_states <= DENSE_MAX_STATES:
+        storage, why = "dense", f"{n_states} states <= {DENSE_MAX_STATES}"
+    else:
+        storage, why = "sparse", "exact arrow-plus-tridiagonal Jacobian (SuperLU_MT)"
+    decisions.append(Decision("Jacobian", storage, why))
+
+    qs = solve_quasistatic(scene.replace(analysis={"kind": "quasistatic", "voltage_max_V": None}))
+    pull_in = qs.emi.stretch if qs.emi is not None else None
+    events = {"pull_in": scene.events.pull_in, "gent_lock": scene.events.gent_lock,
+              "percolation_loss": scene.events.percolation_loss}
+    if pull_in is None:
+        decisions.append(Decision("pull-in event", "not watched", "the relaxed curve has no instability"))
+    else:
+        decisions.append(Decision("pull-in event", events["pull_in"], f"quasi-static EMI at stretch {pull_in:.4f}"))
+
+    # stretch swing estimate: the relaxed equilibrium at the peak drive voltage
+    if prescribed:
+        lams = [scene.load.stretch] if scene.load.kind == "clamp" else list(scene.load.stretches)
+        swing = max(max(lams) - min(lams), 1e-3 * max(lams))
+    else:
+        from .blocks.drive import Waveform
+
+        V_peak = Waveform(scene.drive).peak_abs_V(a.t_end_s)
+        stable_end = np.argmax(~qs.stable) if not qs.stable.all() else len(qs.stretch)
+        v_branch, lam_branch = qs.voltage_V[:max(stable_end, 2)], qs.stretch[:max(stable_end, 2)]
+        lam_peak = float(np.interp(V_peak, v_branch, lam_branch))
+        swing = max(abs(lam_peak - qs.rest_stretch), 1e-4 * qs.rest_stretch)
+    decisions.append(Decision("stretch swing", f"{swing:.3g}", "relaxed equilibrium at the peak drive voltage"))
+    return Plan(N, lumped, inertia, a.ledger, storage, events, pull_in, swing, decisions)

@@ -1,0 +1,181 @@
+"""Transient results: named outputs with units, computed lazily, and the energy ledger (MODEL.md section 9).
+
+``result["current_A"]`` evaluates the output at every accepted step the first time it is asked for and
+caches it. ``result.sample(names, n)`` resamples onto a uniform grid with cubic Hermite interpolation of the
+states (IDA gives y and y' at every step), restarting at breakpoints, then evaluates the outputs there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+from . import constitutive as con
+from .solve import Solution
+from .system import LEDGER, DeaSystem
+
+#: Output name -> description. Units are in the names.
+OUTPUTS = {
+    "time_s": "time",
+    "stretch": "in-plane stretch lambda1",
+    "stretch_rate_per_s": "dlambda1/dt",
+    "thickness_stretch": "lambda3",
+    "thickness_m": "current layer thickness H lambda3",
+    "area_m2": "current electroded area A0 lambda1 lambda2",
+    "source_voltage_V": "open-circuit source voltage v_s(t)",
+    "terminal_voltage_V": "voltage at the contact tab",
+    "current_A": "terminal current into the actuator",
+    "charge_C": "total charge on the electrodes",
+    "capacitance_F": "total capacitance n C(lambda)",
+    "electrode_resistance_ohm": "end-to-end line resistance R (top and bottom, layers in parallel)",
+    "sheet_resistance_ohm_per_sq": "sheet resistance of one electrode",
+    "far_end_voltage_V": "voltage of the last segment (far from the tab)",
+    "mean_square_voltage_V2": "<phi**2> over the segments",
+    "maxwell_stress_Pa": "nominal electrical stress s_e",
+    "elastic_stress_Pa": "nominal stress of the equilibrium spring and electrodes",
+    "viscous_stress_Pa": "sum of the branch stresses",
+    "load_stress_Pa": "nominal stress of the force-type loads",
+    "reaction_force_N": "force the clamp or prescribing load exerts on the face W0 n H (0 for force loads)",
+    "electrostatic_energy_J": "sum q**2 / 2C",
+    "elastic_energy_J": "springs and electrodes, including the branches",
+    "kinetic_energy_J": "film and attached mass",
+}
+
+
+@dataclass
+class TransientResult:
+    """A transient run: the solution at the accepted steps, the plan, events and statistics."""
+
+    system: DeaSystem
+    solution: Solution
+    plan: object
+    _cache: dict = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.solution.t
+
+    @property
+    def events(self):
+        return self.solution.events
+
+    @property
+    def stats(self) -> dict:
+        return self.solution.stats
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            self._cache.update(self._evaluate(self.solution.t, self.solution.y, self.solution.lam_max, [name]))
+        return self._cache[name]
+
+    def available(self) -> list[str]:
+        return [*OUTPUTS, *(f"viscous_stretch_{k}" for k in range(self.system.K))]
+
+    # -- evaluation ---------------------------------------------------------------------------------------
+    def _evaluate(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, names: list[str]) -> dict:
+        sysm, mech = self.system, self.system.mech
+        unknown = [n for n in names if n not in self.available()]
+        if unknown:
+            raise KeyError(f"unknown outputs {unknown}; available: {self.available()}")
+        out = {n: np.empty(len(t)) for n in names}
+        saved = sysm.lam_max
+        mV = mech.mode.multiplicity * mech.volume
+        try:
+            for j in range(len(t)):
+                sysm.lam_max = lam_max[j]
+                y = Y[j]
+                lam, w, xi, u = sysm._unpack(y)
+                el = sysm._electrical(t[j], lam, u)
+                s_load, s_e, s_el, s_k, mv2 = sysm._stresses(lam, xi, el["v"])
+                v, I, r = el["v"], el["I"], el["r"]
+                C_seg = sysm.C0 * sysm.c0 / el["c"]
+                F = s_load + s_e - s_el - s_k.sum()
+                rate = sysm._stretch_rate(t[j], lam, w, xi, F)
+                vals = {
+                    "time_s": t[j], "stretch": lam, "stretch_rate_per_s": rate if rate is not None else np.nan,
+                    "thickness_stretch": mech.mode.thickness_stretch(lam),
+                    "thickness_m": mech.H * mech.mode.thickness_stretch(lam),
+                    "area_m2": mech.L0 * mech.W0 * mech.mode.area_stretch(lam),
+                    "source_voltage_V": sysm.waveform(t[j]), "terminal_voltage_V": v[0] + r[0] * I[0],
+                    "current_A": I[0], "charge_C": float(np.sum(sysm.C0 * u)),
+                    "capacitance_F": C_seg * sysm.N, "electrode_resistance_ohm": el["R_line"],
+                    "sheet_resistance_ohm_per_sq": sysm.sheet(lam, max(lam_max[j], lam))[0],
+                    "far_end_voltage_V": v[-1], "mean_square_voltage_V2": mv2,
+                    "maxwell_stress_Pa": s_e, "elastic_stress_Pa": s_el, "viscous_stress_Pa": s_k.sum(),
+                    "load_stress_Pa": s_load,
+                    "reaction_force_N": (s_el + s_k.sum() - s_e) * mech.face_area if sysm.prescribed else 0.0,
+                    "electrostatic_energy_J": float(np.sum(0.5 * sysm.C0 * u * v)),
+                    "elastic_energy_J": self._elastic_energy(lam, xi),
+                    "kinetic_energy_J": mech.kinetic_energy(w) if w is not None else 0.0,
+                }
+                for k in range(sysm.K):
+                    vals[f"viscous_stretch_{k}"] = xi[k]
+                for n in names:
+                    out[n][j] = vals[n]
+        finally:
+            sysm.lam_max = saved
+        if "stretch_rate_per_s" in names and np.isnan(out["stretch_rate_per_s"]).any():
+            # quasi-static algebraic stretch: its rate from the solver's y'
+            out["stretch_rate_per_s"] = self.solution.yp[:, sysm.iL] if len(t) == len(self.solution.t) \
+                else np.gradient(out.get("stretch", Y[:, sysm.iL]), t)
+        return out
+
+    def _elastic_energy(self, lam, xi) -> float:
+        sysm, mech = self.system, self.system.mech
+        U = float(mech.elastic_energy(lam))
+        for k, (mu, J, _) in enumerate(sysm.branches):
+            U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
+        return U
+
+    # -- resampling ---------------------------------------------------------------------------------------
+    def sample(self, names: list[str], n: int) -> dict:
+        """Outputs on ``n`` uniform times over the run (Hermite interpolation of the states)."""
+        sol = self.solution
+        tt = np.linspace(sol.t[0], sol.t[-1], n)
+        Y = np.empty((n, sol.y.shape[1]))
+        lm = np.interp(tt, sol.t, sol.lam_max)
+        # split at repeated times (restarts) so each piece is smooth
+        cuts = [0, *list(np.nonzero(np.diff(sol.t) <= 0.0)[0] + 1), len(sol.t)]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            if b - a < 2:
+                continue
+            ts = sol.t[a:b]
+            sel = (tt >= ts[0]) & (tt <= ts[-1])
+            Y[sel] = CubicHermiteSpline(ts, sol.y[a:b], sol.yp[a:b], axis=0)(tt[sel])
+        return self._evaluate(tt, Y, lm, names)
+
+    # -- energy ledger (MODEL.md section 9) ---------------------------------------------------------------
+    def ledger(self) -> dict:
+        """Every term of the energy balance over the run [J] and its relative residual."""
+        sysm = self.system
+        if not sysm.ledger:
+            raise ValueError("the energy ledger was not integrated (analysis.ledger = false)")
+        Q = self.solution.y[-1, sysm.sQ]
+        terms = dict(zip(LEDGER, Q))
+        mech = sysm.mech
+        ends = {k: self[k][[0, -1]] for k in ("electrostatic_energy_J", "elastic_energy_J", "kinetic_energy_J", "stretch")}
+        d = {k: float(v[1] - v[0]) for k, v in ends.items()}
+        if sysm.prescribed:
+            load_work = float(terms["W_prescribed"])
+        else:
+            lam0, lam1 = ends["stretch"]
+            load_work = float(mech.load_potential(lam1) - mech.load_potential(lam0))
+        out = {
+            "source_energy_J": float(terms["E_source"]),
+            "electrostatic_change_J": d["electrostatic_energy_J"],
+            "elastic_change_J": d["elastic_energy_J"],
+            "kinetic_change_J": d["kinetic_energy_J"],
+            "source_resistance_dissipation_J": float(terms["D_source"]),
+            "electrode_dissipation_J": float(terms["D_electrode"]),
+            "viscous_dissipation_J": float(terms["D_viscous"]),
+            "damping_dissipation_J": float(terms["D_damping"]),
+            "work_on_load_J": load_work,
+        }
+        sinks = sum(v for k, v in out.items() if k != "source_energy_J")
+        residual = out["source_energy_J"] - sinks
+        scale = max(abs(out["source_energy_J"]), max(abs(v) for v in out.values()), 1e-300)
+        out["residual_J"] = residual
+        out["relative_residual"] = abs(residual) / scale
+        return out

@@ -1,0 +1,44 @@
+"""A transient simulation of one scene: plan, system and tolerances are built once, then run.
+
+    sim = Simulation(scene)
+    print(sim.plan)            # what it will do and why
+    result = sim.run()         # TransientResult: result["current_A"], result.ledger(), result.events
+"""
+
+from __future__ import annotations
+
+from .plan import make_plan
+from .result import TransientResult
+from .scene import Scene
+from .solve import integrate
+from .system import DeaSystem
+
+
+class Simulation:
+    """Build the DAE of ``scene`` once; :meth:`run` integrates it with IDA."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.plan = make_plan(scene)
+        p = self.plan
+        self.system = DeaSystem(scene, p.segments, p.lumped, p.inertia, p.ledger)
+        self.tolerances = p.tolerances(scene, self.system)
+
+    def _terminal_voltage(self, t, y):
+        s = self.system
+        lam, _, _, u = s._unpack(y)
+        el = s._electrical(t, lam, u)
+        return el["v"][0] + el["r"][0] * el["I"][0]
+
+    def run(self) -> TransientResult:
+        """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene."""
+        a = self.scene.analysis
+        sol = integrate(self.system, a.t_end_s, self.tolerances, storage=self.plan.storage,
+                        event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
+                        max_order=a.max_order, max_step=a.max_step_s, voltage_of=self._terminal_voltage)
+        return TransientResult(self.system, sol, self.plan)
+
+
+def simulate(scene: Scene) -> TransientResult:
+    """Run a transient scene (shorthand for ``Simulation(scene).run()``)."""
+    return Simulation(scene).run()
