@@ -84,9 +84,15 @@ def _cmd_run(args) -> int:
         print(f"dynsim: run failed: {exc}", file=sys.stderr)
         return 1
     print(f"dynsim: {scene.name} ({scene.analysis.kind}) -> {args.out}/summary.json")
-    for key in ("emi", "snap"):
+    for key in ("emi", "snap", "events"):
         if key in summary:
             print(f"  {key}: {summary[key]}")
+    if "energy" in summary:
+        print(f"  energy ledger relative residual: {summary['energy']['relative_residual']:.2e}")
+    if "solver" in summary:
+        sv = summary["solver"]
+        print(f"  solver: {sv['steps']} steps, {sv['residual_evaluations']} residuals, "
+              f"{sv['jacobian_evaluations']} Jacobians, {sv['wall_time_s']:.3f} s")
     return 0
 
 

@@ -30,7 +30,55 @@ def run_quasistatic(scene: Scene, out: Path) -> dict:
     return {**r.scalars(), "files": files, "wall_time_s": wall}
 
 
-JOBS: dict[str, Callable[[Scene, Path], dict]] = {"quasistatic": run_quasistatic}
+DEFAULT_TRANSIENT_OUTPUTS = [
+    "time_s", "stretch", "thickness_m", "source_voltage_V", "terminal_voltage_V", "far_end_voltage_V", "current_A",
+    "charge_C", "capacitance_F", "electrode_resistance_ohm", "maxwell_stress_Pa",
+]
+
+
+def run_transient(scene: Scene, out: Path) -> dict:
+    """IDA transient: ``timeseries.csv``, extremes, the energy ledger, solver statistics, events, plots."""
+    from .simulation import Simulation
+
+    sim = Simulation(scene)
+    result = sim.run()
+    names = list(scene.outputs.quantities) or list(DEFAULT_TRANSIENT_OUTPUTS)
+    if sim.system.prescribed and "reaction_force_N" not in names:
+        names.append("reaction_force_N")
+    if "time_s" not in names:
+        names.insert(0, "time_s")
+    data = result.sample(names, scene.analysis.output_points)
+    report.write_csv(out / "timeseries.csv", data)
+    at_steps = {n: result[n] for n in names if n != "time_s"}
+    extremes = {n: {"final": float(v[-1]), "min": float(v.min()), "max": float(v.max())} for n, v in at_steps.items()}
+    summary = {
+        "t_end_s": float(result.t[-1]),
+        "stopped_early": result.solution.stopped_early,
+        "events": [e.to_dict() for e in result.events],
+        "outputs": extremes,
+        "solver": {**result.stats, "storage": sim.plan.storage, "rtol": sim.tolerances.rtol,
+                   "states": sim.system.n, "segments_N": sim.system.N},
+        "plan": [d.__dict__ for d in sim.plan.decisions],
+        "files": ["timeseries.csv"],
+    }
+    if sim.system.ledger:
+        summary["energy"] = result.ledger()
+    if scene.outputs.plots:
+        panels = {"stretch [-]": data["stretch"], "terminal voltage [V]": data["terminal_voltage_V"],
+                  "current [A]": data["current_A"]}
+        if scene.electrodes.law == "percolation" and "electrode_resistance_ohm" in data:
+            panels["electrode resistance [ohm]"] = data["electrode_resistance_ohm"]
+        fig = plots.plot_timeseries(data["time_s"], panels)
+        for e in result.events:
+            for ax in fig.axes:
+                ax.axvline(e.time_s, color="r", ls=":", lw=1)
+            fig.axes[0].annotate(e.name, (e.time_s, data["stretch"][-1]), color="r", fontsize=8)
+        plots.save(fig, out / "timeseries.png")
+        summary["files"].append("timeseries.png")
+    return summary
+
+
+JOBS: dict[str, Callable[[Scene, Path], dict]] = {"quasistatic": run_quasistatic, "transient": run_transient}
 
 
 def run_scene(scene: Scene, out: Path) -> dict:

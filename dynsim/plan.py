@@ -39,6 +39,7 @@ class Plan:
     events: dict[str, str]
     pull_in_stretch: float | None
     stretch_swing: float
+    first_step: float = 0.0
     decisions: list[Decision] = field(default_factory=list)
 
     def __str__(self) -> str:
@@ -75,6 +76,10 @@ class Plan:
         self.decisions.append(Decision("tolerances", f"rtol {rtol:g}",
                                        f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
                                        f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), energy {rtol * E_scale:.3g} J"))
+        # the first step must resolve the fastest electrical time constant: IDA's own estimate starts from
+        # y' = 0 at rest and fails its error test repeatedly on a charging edge
+        tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s
+        self.first_step = min(1e-3 * tau_fast, 1e-6 * a.t_end_s)
         return Tolerances(rtol, atol)
 
 

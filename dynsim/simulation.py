@@ -35,7 +35,8 @@ class Simulation:
         a = self.scene.analysis
         sol = integrate(self.system, a.t_end_s, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
-                        max_order=a.max_order, max_step=a.max_step_s, voltage_of=self._terminal_voltage)
+                        max_order=a.max_order, max_step=a.max_step_s,
+                        first_step=self.plan.first_step, voltage_of=self._terminal_voltage)
         return TransientResult(self.system, sol, self.plan)
 
 

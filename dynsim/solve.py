@@ -69,7 +69,8 @@ _HINTS = {
     -1: "too much work: raise max_num_steps or check for a runaway (snap-through, lock)",
     -2: "tolerances too tight for double precision: loosen rtol or the absolute targets",
     -3: "repeated error-test failures: a discontinuity inside a segment, or the film ran away",
-    -4: "repeated Newton failures: the Jacobian may be wrong or the state left its physical domain",
+    -4: "repeated Newton failures: tolerances too tight for the problem's conditioning (loosen rtol or the "
+        "atol targets), or the state left its physical domain",
 }
 
 
@@ -122,7 +123,7 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 
 def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "dense",
               event_policy: dict[str, str] | None = None, pull_in_stretch: float | None = None,
-              max_order: int = 5, max_step: float = 0.0, voltage_of=None) -> Solution:
+              max_order: int = 5, max_step: float = 0.0, first_step: float = 0.0, voltage_of=None) -> Solution:
     """Integrate ``system`` from rest to ``t_end`` [s].
 
     Parameters
@@ -148,7 +149,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
 
     jacfn, extra = _jacfn_factory(system, storage)
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=100000,
-                   max_step=max_step, algebraic_idx=system.algebraic_idx or None)
+                   max_step=max_step, first_step=first_step, algebraic_idx=system.algebraic_idx or None)
     if storage == "sparse":
         options.update(linsolver="sparse", sparsity=extra)
     elif storage == "band":

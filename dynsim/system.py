@@ -67,7 +67,7 @@ class DeaSystem:
                 self._lam_t, self._lam_s = np.array([0.0]), np.array([load.stretch])
             else:
                 self._lam_t, self._lam_s = np.asarray(load.times_s, float), np.asarray(load.stretches, float)
-            self.lam0 = float(self.prescribed_stretch(0.0)[0])
+            self.lam0 = float(self.prescribed_stretch(0.0)[0][0])
         else:
             self.lam0 = mech.rest_stretch()
         self.inertia = inertia
@@ -266,7 +266,14 @@ class DeaSystem:
                     add(uj, U[j + dj])
         self.pat_rows = np.array(rows, dtype=np.intp)
         self.pat_cols = np.array(cols, dtype=np.intp)
-        self._slot = {(r, c): k for k, (r, c) in enumerate(zip(rows, cols))}
+        slot = self._slot = {(r, c): k for k, (r, c) in enumerate(zip(rows, cols))}
+        # index arrays of the entry groups that jac_values fills vectorised
+        F_row = W if self.inertia else L
+        self._ix_F_U = np.array([slot.get((F_row, u), -1) for u in U], dtype=np.intp)
+        self._ix_U_L = np.array([slot[(u, L)] for u in U], dtype=np.intp)
+        self._ix_U_U = np.array([slot[(u, u)] for u in U], dtype=np.intp)
+        self._ix_U_lo = np.array([slot[(U[j], U[j - 1])] for j in range(1, N)], dtype=np.intp)
+        self._ix_U_up = np.array([slot[(U[j], U[j + 1])] for j in range(N - 1)], dtype=np.intp)
 
     def jac_values(self, t: float, y: np.ndarray) -> np.ndarray:
         """df/dy at the pattern entries (ledger rows are left out: they never feed back)."""
@@ -312,37 +319,34 @@ class DeaSystem:
             vals[slot[W, W]] = -mech.c_d * Minv
             for k in range(self.K):
                 vals[slot[W, self.sX.start + k]] = dF_dxi[k] * Minv
-            vals[[slot[W, self.sU.start + j] for j in range(N)]] = dF_du * Minv
+            vals[self._ix_F_U] = dF_du * Minv
         else:
             scale = 1.0 / (mech.c_d if self.damped else mech.mu_a)
             vals[slot[L, L]] = dF_dlam * scale
             for k in range(self.K):
                 vals[slot[L, self.sX.start + k]] = dF_dxi[k] * scale
-            vals[[slot[L, self.sU.start + j] for j in range(N)]] = dF_du * scale
+            vals[self._ix_F_U] = dF_du * scale
         for k in range(self.K):
             x = self.sX.start + k
             vals[slot[x, L]] = dq_dlam[k]
             vals[slot[x, x]] = dq_dxi[k]
 
         # charge balances: I_j in, I_{j+1} out; I_0 = i0 from the port (module docstring of blocks.drive)
-        rho_share = self.line.share
         dRl = el["dR_line"]
         dI_dlam = np.zeros(N + 1)
-        dI_dlam[0] = el["di0_dv1"] * dv_dlam[0] + el["di0_dr1"] * rho_share[0] * dRl
+        dI_dlam[0] = el["di0_dv1"] * dv_dlam[0] + el["di0_dr1"] * self.line.share[0] * dRl
         if N > 1:
             dI_dlam[1:N] = (dv_dlam[:-1] - dv_dlam[1:]) / r[1:] - I[1:N] * dRl / el["R_line"]
-        C0 = self.C0
-        U0 = self.sU.start
-        for j in range(N):
-            uj = U0 + j
-            vals[slot[uj, L]] = (dI_dlam[j] - dI_dlam[j + 1]) / C0
-            d_in_self = el["di0_dv1"] * a if j == 0 else -a / r[j]
-            d_out_self = a / r[j + 1] if j + 1 < N else 0.0
-            vals[slot[uj, uj]] = (d_in_self - d_out_self) / C0
-            if j > 0:
-                vals[slot[uj, uj - 1]] = (a / r[j]) / C0
-            if j + 1 < N:
-                vals[slot[uj, uj + 1]] = (a / r[j + 1]) / C0
+        inv_C0 = 1.0 / self.C0
+        g = a / r  # conductance of each link times dv/du
+        vals[self._ix_U_L] = (dI_dlam[:-1] - dI_dlam[1:]) * inv_C0
+        d_in = -g.copy()
+        d_in[0] = el["di0_dv1"] * a
+        d_out = np.zeros(N)
+        d_out[:-1] = g[1:]
+        vals[self._ix_U_U] = (d_in - d_out) * inv_C0
+        vals[self._ix_U_lo] = g[1:] * inv_C0
+        vals[self._ix_U_up] = g[1:] * inv_C0
         return vals
 
     def jacobian_dense(self, t: float, y: np.ndarray) -> np.ndarray:

@@ -57,3 +57,27 @@ def test_docs_scene_table_is_current():
     assert p.returncode == 0
     doc = (Path(__file__).parent.parent / "docs" / "scenes.md").read_text()
     assert p.stdout.strip() in doc, "docs/scenes.md is stale: regenerate it with `dynsim keys --markdown`"
+
+
+def test_run_transient_writes_timeseries_energy_and_solver(tmp_path):
+    p = run("run", "cnt_multilayer", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["energy"]["relative_residual"] < 1e-4
+    assert set(s["energy"]) >= {"source_energy_J", "electrostatic_change_J", "elastic_change_J", "kinetic_change_J",
+                                "electrode_dissipation_J", "viscous_dissipation_J", "work_on_load_J"}
+    assert s["solver"]["steps"] > 0 and s["solver"]["wall_time_s"] > 0
+    assert set(s["solver"]) >= {"residual_evaluations", "jacobian_evaluations"}
+    ts = np.genfromtxt(tmp_path / "timeseries.csv", delimiter=",", names=True)
+    assert {"time_s", "stretch", "current_A", "terminal_voltage_V"} <= set(ts.dtype.names)
+    assert np.all(np.isfinite(ts["current_A"]))
+    assert s["outputs"]["stretch"]["max"] >= ts["stretch"].max() - 1e-9
+    assert (tmp_path / "timeseries.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_run_pull_in_reports_event(tmp_path):
+    p = run("run", "vhb_pull_in", "--out", str(tmp_path), "--no-plots")
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["stopped_early"] and s["events"][0]["name"] == "pull_in"
+    assert s["events"][0]["time_s"] < 1e-3 and s["events"][0]["stretch"] > 1.0

@@ -28,6 +28,9 @@ from ..kinematics import Mode
 from ..scene import Electrodes
 
 
+_X_FLOOR = 1e-12
+
+
 @dataclass
 class SheetResistance:
     """R_sq(lam, lam_max) of one electrode [ohm/sq] with its stretch derivative."""
@@ -72,6 +75,8 @@ class SheetResistance:
         if self.law == "constant" or self.R_sq0 == 0.0:
             return self.R_sq0 + 0.0 * lam, 0.0 * lam
         X, dX = self._X(lam, lam_max)
+        # a Newton iterate may step past the threshold before the event stops the run: keep R finite
+        X = np.maximum(X, _X_FLOOR * (self.D - 1.0))
         R = self.R_sq0 * ((self.D - 1.0) / X) ** self.t
         return R, -self.t * R * dX / X
 

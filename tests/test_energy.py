@@ -1,0 +1,39 @@
+"""The energy ledger (MODEL.md section 9) closes on every example scene, and tighter tolerances close it better."""
+
+import pytest
+
+from dynsim import builtin
+from dynsim.simulation import Simulation
+
+TRANSIENT = [n for n in builtin.names() if builtin.load(n).analysis.kind == "transient"]
+
+
+def test_there_are_transient_examples():
+    assert {"vhb_step", "vhb_sine", "cnt_multilayer", "vhb_pull_in"} <= set(TRANSIENT)
+
+
+@pytest.mark.parametrize("name", TRANSIENT)
+def test_ledger_closes_on_example_scene_at_rtol_1e6(name):
+    sc = builtin.load(name).replace(analysis={"rtol": 1e-6})
+    led = Simulation(sc).run().ledger()
+    assert led["relative_residual"] <= 1e-4, led
+    assert led["source_energy_J"] > 0
+    for k in ("electrode_dissipation_J", "viscous_dissipation_J", "damping_dissipation_J",
+              "source_resistance_dissipation_J"):
+        assert led[k] >= -1e-12 * led["source_energy_J"], (k, led[k])  # dissipation is never negative
+
+
+@pytest.mark.parametrize("name", ["vhb_sine", "cnt_multilayer"])
+def test_ledger_residual_falls_as_tolerance_tightens(name):
+    res = [Simulation(builtin.load(name).replace(analysis={"rtol": rtol})).run().ledger()["relative_residual"]
+           for rtol in (1e-4, 1e-6, 1e-8)]
+    assert res[2] < res[0] / 10, res
+    assert res[2] < 1e-5
+
+
+def test_ledger_closes_for_prescribed_stretch_with_viscous_work():
+    sc = builtin.load("cnt_multilayer").replace(
+        load={"kind": "prescribed", "times_s": [0.0, 0.05, 0.1, 0.15], "stretches": [1.0, 1.1, 1.05, 1.1]})
+    led = Simulation(sc).run().ledger()
+    assert led["relative_residual"] < 1e-4
+    assert led["viscous_dissipation_J"] > 0 and led["work_on_load_J"] != 0
