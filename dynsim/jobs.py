@@ -47,10 +47,10 @@ def run_transient(scene: Scene, out: Path) -> dict:
         names.append("reaction_force_N")
     if "time_s" not in names:
         names.insert(0, "time_s")
-    data = result.sample(names, scene.analysis.output_points)
+    data = {n: result[n] for n in names}
     report.write_csv(out / "timeseries.csv", data)
-    at_steps = {n: result[n] for n in names if n != "time_s"}
-    extremes = {n: {"final": float(v[-1]), "min": float(v.min()), "max": float(v.max())} for n, v in at_steps.items()}
+    extremes = {n: {"final": float(v[-1]), "min": float(v.min()), "max": float(v.max())}
+                for n, v in data.items() if n != "time_s"}
     summary = {
         "t_end_s": float(result.t[-1]),
         "stopped_early": result.solution.stopped_early,

@@ -19,7 +19,11 @@ from .scene import Scene
 from .solve import Tolerances
 from .system import DeaSystem
 
-DENSE_MAX_STATES = 40
+# measured (benchmarks/RESULTS.md): dense and band cost the same up to N ~ 128; dense is the exact Newton
+# matrix, band drops the Maxwell row and stretch column outside the band and scales linearly
+DENSE_MAX_STATES = 130
+# IDA cannot be asked for more than this relative accuracy on a double-precision state
+_RTOL_FLOOR = 1e-12
 
 
 @dataclass
@@ -66,6 +70,12 @@ class Plan:
         stiff = float(mech.elastic_stiffness(system.lam0)) + sum(mu for mu, _, _ in system.branches) * 4.0
         omega = max(math.sqrt(max(stiff, 1.0) / mech.inertia), 2 * math.pi / a.t_end_s)
         E_scale = 0.5 * C_tot * V_peak**2
+        # IDA's weights are rtol |y| + atol with one scalar rtol. The segment charges sit at kilovolts while the
+        # current is their small difference from the source (STACK-NOTES pitfall 2): rtol |u| would swamp the
+        # current target, so IDA's rtol is lowered until it no longer does. The stretch-like states are
+        # offsets from rest (|y| small), so their atol keeps governing them; the ledger is governed by its
+        # atol at the user's rtol.
+        rtol_ida = min(rtol, max(atol_v / V_peak, _RTOL_FLOOR, 1e-3 * rtol))
         atol = np.empty(system.n)
         atol[system.iL] = atol_lam
         if system.iW is not None:
@@ -73,14 +83,15 @@ class Plan:
         atol[system.sX] = atol_lam
         atol[system.sU] = atol_v
         atol[system.sQ] = 0.01 * rtol * E_scale
-        self.decisions.append(Decision("tolerances", f"rtol {rtol:g}",
+        self.decisions.append(Decision("tolerances", f"rtol {rtol:g} (IDA {rtol_ida:.3g})",
                                        f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
-                                       f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), energy {rtol * E_scale:.3g} J"))
+                                       f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), "
+                                       f"energy {0.01 * rtol * E_scale:.3g} J"))
         # the first step must resolve the fastest electrical time constant: IDA's own estimate starts from
         # y' = 0 at rest and fails its error test repeatedly on a charging edge
         tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s
         self.first_step = min(1e-3 * tau_fast, 1e-6 * a.t_end_s)
-        return Tolerances(rtol, atol)
+        return Tolerances(rtol_ida, atol)
 
 
 def make_plan(scene: Scene) -> Plan:
@@ -102,7 +113,7 @@ def make_plan(scene: Scene) -> Plan:
     elif n_states <= DENSE_MAX_STATES:
         storage, why = "dense", f"{n_states} states <= {DENSE_MAX_STATES}"
     else:
-        storage, why = "sparse", "exact arrow-plus-tridiagonal Jacobian (SuperLU_MT)"
+        storage, why = "band", f"{n_states} states: banded line + mechanics, off-band coupling dropped"
     decisions.append(Decision("Jacobian", storage, why))
 
     qs = solve_quasistatic(scene.replace(analysis={"kind": "quasistatic", "voltage_max_V": None}))

@@ -1,8 +1,7 @@
 """Transient results: named outputs with units, computed lazily, and the energy ledger (MODEL.md section 9).
 
-``result["current_A"]`` evaluates the output at every accepted step the first time it is asked for and
-caches it. ``result.sample(names, n)`` resamples onto a uniform grid with cubic Hermite interpolation of the
-states (IDA gives y and y' at every step), restarting at breakpoints, then evaluates the outputs there.
+``result["current_A"]`` evaluates the output at every output time (``analysis.output_points`` uniform
+samples, interpolated by IDA, plus event times) the first time it is asked for, and caches it.
 """
 
 from __future__ import annotations
@@ -10,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
 
 from . import constitutive as con
 from .solve import Solution
@@ -46,7 +44,7 @@ OUTPUTS = {
 
 @dataclass
 class TransientResult:
-    """A transient run: the solution at the accepted steps, the plan, events and statistics."""
+    """A transient run: the solution at the output times, the plan, events and statistics."""
 
     system: DeaSystem
     solution: Solution
@@ -117,9 +115,8 @@ class TransientResult:
         finally:
             sysm.lam_max = saved
         if "stretch_rate_per_s" in names and np.isnan(out["stretch_rate_per_s"]).any():
-            # quasi-static algebraic stretch: its rate from the solver's y'
-            out["stretch_rate_per_s"] = self.solution.yp[:, sysm.iL] if len(t) == len(self.solution.t) \
-                else np.gradient(out.get("stretch", Y[:, sysm.iL]), t)
+            out["stretch_rate_per_s"] = self.solution.yp[:, sysm.iL]  # algebraic stretch: IDA's y'
+
         return out
 
     def _elastic_energy(self, lam, xi) -> float:
@@ -128,23 +125,6 @@ class TransientResult:
         for k, (mu, J, _) in enumerate(sysm.branches):
             U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
         return U
-
-    # -- resampling ---------------------------------------------------------------------------------------
-    def sample(self, names: list[str], n: int) -> dict:
-        """Outputs on ``n`` uniform times over the run (Hermite interpolation of the states)."""
-        sol = self.solution
-        tt = np.linspace(sol.t[0], sol.t[-1], n)
-        Y = np.empty((n, sol.y.shape[1]))
-        lm = np.interp(tt, sol.t, sol.lam_max)
-        # split at repeated times (restarts) so each piece is smooth
-        cuts = [0, *list(np.nonzero(np.diff(sol.t) <= 0.0)[0] + 1), len(sol.t)]
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            if b - a < 2:
-                continue
-            ts = sol.t[a:b]
-            sel = (tt >= ts[0]) & (tt <= ts[-1])
-            Y[sel] = CubicHermiteSpline(ts, sol.y[a:b], sol.yp[a:b], axis=0)(tt[sel])
-        return self._evaluate(tt, Y, lm, names)
 
     # -- energy ledger (MODEL.md section 9) ---------------------------------------------------------------
     def ledger(self) -> dict:

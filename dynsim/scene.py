@@ -146,8 +146,8 @@ class Analysis:
     electrode_model: str = param("ladder", choices=("ladder", "lumped"),
                                  doc="ladder: N midpoint segments; lumped: one segment with R/3 (needs segments = 1)")
     ledger: bool = param(True, doc="transient: integrate the energy ledger (MODEL.md section 9)")
-    linear_solver: str = param("auto", choices=("auto", "dense", "band", "sparse"),
-                               doc="Jacobian storage (auto: the plan chooses by size)")
+    linear_solver: str = param("auto", choices=("auto", "dense", "band"),
+                               doc="Jacobian storage (auto: dense up to 130 states, band above)")
     max_order: int = param(5, lo=1, hi=5, doc="highest BDF order IDA may use")
     max_step_s: float = param(0.0, unit="s", lo=0.0, doc="largest step IDA may take (0: unbounded)")
     atol_stretch: float | None = param(None, lo=0.0, lo_open=True, kind=float,

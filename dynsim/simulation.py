@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .plan import make_plan
 from .result import TransientResult
 from .scene import Scene
@@ -36,7 +38,8 @@ class Simulation:
         sol = integrate(self.system, a.t_end_s, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
-                        first_step=self.plan.first_step, voltage_of=self._terminal_voltage)
+                        first_step=self.plan.first_step, voltage_of=self._terminal_voltage,
+                        output_times=np.linspace(0.0, a.t_end_s, a.output_points))
         return TransientResult(self.system, sol, self.plan)
 
 

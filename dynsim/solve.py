@@ -2,9 +2,10 @@
 
 - The integration restarts at every drive (and prescribed-stretch) breakpoint: IDA's error control assumes a
   smooth residual inside each segment.
-- It steps with ``method='onestep'`` so that every accepted step is recorded (no interpolation error in
-  the stored solution), the step count is known, and the electrode's remembered maximum stretch is updated
-  after each accepted step.
+- The solution is returned at the output times, interpolated by IDA itself (its interpolant has the order
+  of its steps; a cubic Hermite through the steps was 10x less accurate in the current). When the electrode
+  remembers its maximum stretch, the integration steps one internal step at a time in Python so that the
+  memory is updated after each accepted step (and the steps are counted); otherwise IDA's own loop runs.
 - Tolerances come from accuracy targets on named outputs (``Tolerances``), per state.
 - A failed step raises :class:`~dynsim.errors.SolverError` with the time, the state and a hint; nothing
   is returned truncated. Physical events (Gent lock, loss of percolation, pull-in) stop or are flagged as
@@ -78,26 +79,6 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     rows, cols, mass = system.pat_rows, system.pat_cols, system.mass
     n = system.n
     diag = np.arange(n)
-    if storage == "sparse":
-        import scipy.sparse as sp
-
-        pat = sp.coo_matrix((np.ones(len(rows) + n), (np.r_[rows, diag], np.r_[cols, diag])), shape=(n, n)).tocsc()
-        pat.sum_duplicates()
-        pat.sort_indices()
-        # slot of each (row, col) in the CSC data vector
-        lookup = {}
-        for c in range(n):
-            for k in range(pat.indptr[c], pat.indptr[c + 1]):
-                lookup[(pat.indices[k], c)] = k
-        slot = np.array([lookup[(r, c)] for r, c in zip(rows, cols)])
-        dslot = np.array([lookup[(i, i)] for i in diag])
-        nnz = pat.nnz
-
-        def jac(t, y, yp, res, cj, JJ):
-            JJ[:] = np.bincount(slot, weights=-system.jac_values(t, y), minlength=nnz)
-            JJ[dslot] += cj * mass
-
-        return jac, (pat != 0).astype(int)
     if storage == "band":
         band = system.K + 2
         keep = np.abs(rows - cols) <= band  # off-band entries (Maxwell row, stretch column) are dropped
@@ -123,7 +104,8 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 
 def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "dense",
               event_policy: dict[str, str] | None = None, pull_in_stretch: float | None = None,
-              max_order: int = 5, max_step: float = 0.0, first_step: float = 0.0, voltage_of=None) -> Solution:
+              max_order: int = 5, max_step: float = 0.0, first_step: float = 0.0, voltage_of=None,
+              output_times: np.ndarray | None = None) -> Solution:
     """Integrate ``system`` from rest to ``t_end`` [s].
 
     Parameters
@@ -133,12 +115,18 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         End time [s].
     tol : Tolerances
         ``rtol`` and per-state ``atol``.
-    storage : {'dense', 'band', 'sparse'}
-        Jacobian storage and linear solver (the plan chooses).
+    storage : {'dense', 'band'}
+        Jacobian storage and linear solver (the plan chooses). Band keeps the tridiagonal line and the
+        mechanical block and drops the Maxwell row and stretch column beyond the band (an approximate
+        Newton matrix; the residual is exact). scikit-sundae's sparse solver (SuperLU_MT) fills the arrow
+        structure in completely and runs out of memory from N of about 500, so it is not offered.
     event_policy : dict
         ``{event name: 'stop' | 'flag' | 'off'}``; unnamed events stop.
     pull_in_stretch : float or None
         The quasi-static EMI stretch that the pull-in event watches (None: no pull-in event).
+    output_times : array or None
+        Times [s] at which the solution is returned, interpolated by IDA itself (its interpolant has the
+        order of its steps). Segment edges and event times are added. Default: 1001 uniform samples.
     """
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
@@ -150,23 +138,24 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     jacfn, extra = _jacfn_factory(system, storage)
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=100000,
                    max_step=max_step, first_step=first_step, algebraic_idx=system.algebraic_idx or None)
-    if storage == "sparse":
-        options.update(linsolver="sparse", sparsity=extra)
-    elif storage == "band":
+    if storage == "band":
         options.update(linsolver="band", lband=extra, uband=extra)
+    stops = [policy.get(nm, "stop") == "stop" for nm in names]
     if names:
         def eventsfn(t, y, yp, ev):
             ev[:] = g(t, y)
 
-        eventsfn.terminal = [False] * len(names)
+        # the batch path lets IDA stop at 'stop' events; the stepwise path checks every root itself
+        eventsfn.terminal = [stop and not system.needs_step_hook for stop in stops]
         eventsfn.direction = dirs
         options.update(eventsfn=eventsfn, num_events=len(names))
 
     y, yp = system.initial_state()
     ts, ys, yps, lmax = [0.0], [y.copy()], [yp.copy()], [system.lam_max]
     events: list[Event] = []
-    stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
+    stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
     edges = [0.0, *system.breakpoints(t_end), t_end]
+    outs = np.linspace(0.0, t_end, 1001) if output_times is None else np.asarray(output_times, float)
     stopped = False
     wall0 = time.perf_counter()
     solver = IDA(resfn, **options)
@@ -177,39 +166,26 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         if a > 0.0:
             stats["restarts"] += 1
             yp = system.rhs(a, y) * mass  # consistent derivative after the corner
-            ts.append(a)  # the corner again, with its right-hand derivative (resampling splits here)
-            ys.append(y.copy())
-            yps.append(yp.copy())
-            lmax.append(system.lam_max)
-        solver.init_step(a, y, yp)
-        seen = 0
-        t = a
-        nfev = njev = 0
-        while t < b:
-            res = solver.step(b, method="onestep", tstop=b)
-            if not res.success:
-                raise _failure(system, res, float(res.t) if np.ndim(res.t) == 0 else t, y, voltage_of)
-            t, y, yp = float(res.t), res.y, res.yp
-            nfev, njev = res.nfev, res.njev
-            stats["steps"] += 1
-            lam = y[system.iL] + system.lam0
-            system.lam_max = max(system.lam_max, lam)
-            ts.append(t)
-            ys.append(y.copy())
-            yps.append(yp.copy())
-            lmax.append(system.lam_max)
-            if res.status == 2 and res.i_events is not None:
-                for row in res.i_events[seen:]:
-                    for k in np.nonzero(row)[0]:
-                        act = policy.get(names[k], "stop")
-                        v = voltage_of(t, y) if voltage_of else float("nan")
-                        events.append(Event(names[k], t, lam, v, act, _EVENT_TEXT[names[k]]))
-                        stopped = stopped or act == "stop"
-                seen = len(res.i_events)
-            if stopped:
-                break
+        tspan = np.array([a, *outs[(outs > a) & (outs < b)], b])
+        if system.needs_step_hook:
+            seg, seg_events, nfev, njev, steps = _segment_stepwise(solver, system, tspan, y, yp, stops, voltage_of)
+            stats["steps"] = (stats["steps"] or 0) + steps
+        else:
+            seg, seg_events, nfev, njev = _segment_batch(solver, system, tspan, y, yp, voltage_of)
+        for t_, y_, yp_, lm in seg:
+            ts.append(t_)
+            ys.append(y_)
+            yps.append(yp_)
+            lmax.append(lm)
         stats["residual_evaluations"] += nfev
         stats["jacobian_evaluations"] += njev
+        t, y, yp = ts[-1], ys[-1], yps[-1]
+        for k, t_ev, y_ev in seg_events:
+            act = policy.get(names[k], "stop")
+            v = voltage_of(t_ev, y_ev) if voltage_of else float("nan")
+            events.append(Event(names[k], float(t_ev), float(y_ev[system.iL] + system.lam0), float(v), act,
+                                _EVENT_TEXT[names[k]]))
+            stopped = stopped or act == "stop"
         if stopped:
             break
     stats["wall_time_s"] = time.perf_counter() - wall0
@@ -219,6 +195,53 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         raise SolverError("the solution became non-finite", ts[bad], {"stretch": float(ys_arr[bad - 1, system.iL] + system.lam0)},
                           "the state left its physical domain; tighten rtol or check the events")
     return Solution(np.array(ts), ys_arr, np.array(yps), np.array(lmax), events, stats, stopped)
+
+
+def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops: list[bool], voltage_of):
+    """One internal step at a time over tspan[0]..tspan[-1], updating the remembered maximum stretch after
+    each, returning IDA-interpolated states at the output times within each step, and stopping at the first
+    root of an event whose policy is 'stop'."""
+    a, b = tspan[0], tspan[-1]
+    solver.init_step(a, y, yp)
+    out, events, seen, t, steps, j = [], [], 0, a, 0, 1
+    nfev = njev = 0
+    while t < b:
+        lam_max_before = system.lam_max
+        res = solver.step(b, method="onestep", tstop=b)
+        if not res.success:
+            raise _failure(system, res, float(res.t) if np.ndim(res.t) == 0 else t, y, voltage_of)
+        t, y = float(res.t), res.y
+        nfev, njev = res.nfev, res.njev
+        steps += 1
+        # outputs inside this step: IDA's own interpolation (the solver may look back within its last step)
+        while j < len(tspan) - 1 and tspan[j] <= t:
+            o = solver.step(float(tspan[j]), method="normal", tstop=b)
+            out.append((float(o.t), o.y.copy(), o.yp.copy(), max(lam_max_before, o.y[system.iL] + system.lam0)))
+            j += 1
+        system.lam_max = max(system.lam_max, y[system.iL] + system.lam0)
+        if res.status == 2 and res.i_events is not None:
+            fired = [k for row in res.i_events[seen:] for k in np.nonzero(row)[0]]
+            seen = len(res.i_events)
+            events += [(k, t, y.copy()) for k in fired]
+            if any(stops[k] for k in fired):
+                break
+    if not out or out[-1][0] < t:
+        out.append((t, y.copy(), res.yp.copy(), system.lam_max))
+    return out, events, nfev, njev, steps
+
+
+def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of):
+    """The whole segment in one call (IDA's loop in C, outputs interpolated by IDA at tspan); IDA itself
+    stops at terminal ('stop') events and appends the event state."""
+    res = solver.solve(tspan, y, yp)
+    if not res.success:
+        raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
+    out = [(float(t), res.y[j], res.yp[j], system.lam_max) for j, t in enumerate(res.t) if j > 0]
+    events = []
+    if res.i_events is not None:
+        for row, t_ev, y_ev in zip(res.i_events, res.t_events, res.y_events):
+            events += [(k, float(t_ev), y_ev) for k in np.nonzero(row)[0]]
+    return out, events, res.nfev, res.njev
 
 
 def _failure(system: DeaSystem, res, t: float, y: np.ndarray, voltage_of) -> SolverError:

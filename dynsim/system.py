@@ -6,10 +6,10 @@ uses the same ``M`` and ``df/dy``.
 
 State layout (``StateLayout`` names every slot with its unit):
 
+    u_j             segment charge over the segment's initial capacitance, q_j / C0 [V] (section 6)
     lam - lam0      stretch deviation (MODEL.md sections 1, 4); offset so the tolerance acts on the swing
     w               dlam/dt [1/s], only with inertia
     xi_k - lam0     viscous stretches of the Maxwell branches (section 3)
-    u_j             segment charge over the segment's initial capacitance, q_j / C0 [V] (section 6)
     E_*             energy quadratures [J] (section 9), only when the ledger is asked for
 
 Blocks meet through the shared quantities: the stretch, the segment voltages ``v_j = u_j c(lam0)/c(lam)``
@@ -89,13 +89,17 @@ class DeaSystem:
         self.c0 = float(mode.cap(self.lam0))
         self.C0 = float(mech.capacitance(self.lam0)) / segments  # initial segment capacitance [F]
         self.lam_max = self.lam0  # remembered maximum stretch (updated after each accepted step)
+        # the remembered maximum is the one state updated between steps: only then must the solver step in Python
+        self.needs_step_hook = self.sheet.law == "percolation" and self.sheet.memory and self.sheet.R_sq0 > 0
 
         # -- layout -----------------------------------------------------------------------------------------
+        # charges first, mechanics after: the dense Maxwell row and stretch column then sit at the end, so
+        # sparse LU has no fill-in (an arrow pointing at the last rows) and the chain stays banded
         lay = self.layout = StateLayout()
+        self.sU = lay.add("segment_charge_over_C0", "V", True, self.N)
         self.iL = lay.add("stretch_dev", "-", self.inertia or self.damped).start
         self.iW = lay.add("stretch_rate", "1/s", True).start if self.inertia else None
         self.sX = lay.add("viscous_stretch_dev", "-", True, self.K)
-        self.sU = lay.add("segment_charge_over_C0", "V", True, self.N)
         self.sQ = lay.add("energy", "J", True, len(LEDGER)) if ledger else slice(0, 0)
         if self.prescribed:
             lay.differential[self.iL] = False

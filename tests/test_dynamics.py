@@ -132,14 +132,14 @@ def reference_sine(rtol, N=8):
     return scene(elastomer={"branches": BRANCHES[:1]},
                  electrodes={"law": "percolation", "sheet_resistance_ohm_per_sq": 3e5, "density_ratio": 3.0},
                  drive={"waveform": "sine", "bias_V": 300.0, "amplitude_V": 200.0, "frequency_Hz": 200.0},
-                 analysis={"t_end_s": 0.02, "rtol": rtol, "segments": N})
+                 analysis={"t_end_s": 0.02, "rtol": rtol, "segments": N, "output_points": 2001})
 
 
 def test_errors_against_tight_reference_fall_with_rtol():
-    ref = Simulation(reference_sine(1e-11)).run().sample(["stretch", "current_A"], 2001)
+    ref = Simulation(reference_sine(1e-11)).run()
     errs = []
     for rtol in (1e-4, 1e-6, 1e-8):
-        d = Simulation(reference_sine(rtol)).run().sample(["stretch", "current_A"], 2001)
+        d = Simulation(reference_sine(rtol)).run()
         errs.append((np.abs(d["stretch"] - ref["stretch"]).max() / np.ptp(ref["stretch"]),
                      np.abs(d["current_A"] - ref["current_A"]).max() / np.ptp(ref["current_A"])))
     e = np.array(errs)

@@ -86,11 +86,11 @@ def test_transient_clamped_sine_matches_ladder_admittance():
     V = 100.0
     periods = 12
     scene = clamped(8, waveform="sine", amplitude_V=V, frequency_Hz=f)
-    scene = scene.replace(analysis={"t_end_s": periods / f, "rtol": 1e-8})
+    # the last two periods on exact sample times
+    scene = scene.replace(analysis={"t_end_s": periods / f, "rtol": 1e-8, "output_points": periods * 400 + 1})
     r = Simulation(scene).run()
     _, Y = ladder_Y(8, 2 * np.pi * f)
-    d = r.sample(["time_s", "current_A"], periods * 400 + 1)  # the last two periods on exact sample times
-    t, i = d["time_s"], d["current_A"]
+    t, i = r["time_s"], r["current_A"]
     last = np.arange(len(t)) >= (periods - 2) * 400
     ph = np.exp(-2j * np.pi * f * t[last])
     I1 = 2 * np.trapezoid(i[last] * ph, t[last]) / (t[last][-1] - t[last][0])

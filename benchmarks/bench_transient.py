@@ -1,0 +1,216 @@
+"""Work-precision benchmark of the transient core (issue 3): dynsim (IDA) against scipy's solve_ivp.
+
+    .venv/bin/python benchmarks/bench_transient.py                 # N = 64 and 512, scaling to 4096
+    .venv/bin/python benchmarks/bench_transient.py --N 64 --quick  # a smaller sweep
+
+Both integrate the same equations: scipy gets ``DeaSystem.rhs`` (the film has inertia, so the DAE is an
+ODE with M = I) and its analytic Jacobian (sparse for BDF and Radau, dense for LSODA), and the same
+per-state absolute tolerances as dynsim at each rtol. Errors are measured on 2001 uniform samples against a
+dynsim run at rtol 1e-11, which is itself checked against Radau at rtol 1e-10. Times are medians of
+repeats on a shared, noisy machine; compare the ratios. Results go to benchmarks/RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.integrate import solve_ivp
+
+sys.path.insert(0, str(Path(__file__).parent))
+from reference import reference_scene  # noqa: E402
+
+from dynsim.result import TransientResult  # noqa: E402
+from dynsim.simulation import Simulation  # noqa: E402
+from dynsim.solve import Solution  # noqa: E402
+
+GRID = 2001
+NAMES = ["stretch", "current_A"]
+
+
+def dynsim_run(N, rtol):
+    sim = Simulation(reference_scene(N, rtol))
+    return sim, sim.run
+
+
+def outputs_on_grid_dynsim(res):
+    return {n: res[n] for n in NAMES}
+
+
+def scipy_solver(sim: Simulation, method: str, rtol: float):
+    s = sim.system
+    atol = sim.plan.tolerances(sim.scene.replace(analysis={"rtol": rtol}), s).atol
+    t_end = sim.scene.analysis.t_end_s
+    t_eval = np.linspace(0.0, t_end, GRID)
+    y0, _ = s.initial_state()
+    n = s.n
+    rows, cols = s.pat_rows, s.pat_cols
+
+    def jac_sparse(t, y):
+        return sp.csc_matrix((s.jac_values(t, y), (rows, cols)), shape=(n, n))
+
+    def jac_dense(t, y):
+        return s.jacobian_dense(t, y)
+
+    def run():
+        return solve_ivp(s.rhs, (0.0, t_end), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                         jac=jac_dense if method == "LSODA" else jac_sparse)
+
+    return run
+
+
+def scipy_outputs(sim, sol):
+    fake = Solution(sol.t, sol.y.T, np.zeros_like(sol.y.T), np.full(len(sol.t), sim.system.lam0))
+    res = TransientResult(sim.system, fake, sim.plan)
+    return res._evaluate(sol.t, sol.y.T, fake.lam_max, NAMES)
+
+
+def errors(d, ref):
+    e_lam = np.max(np.abs(d["stretch"] - ref["stretch"])) / np.ptp(ref["stretch"])
+    i_ref = ref["current_A"]
+    amp = 0.5 * np.ptp(i_ref[GRID // 5:])  # AC amplitude after the switch-on transient
+    e_i = np.max(np.abs(d["current_A"] - i_ref)[GRID // 5:]) / amp
+    return float(e_lam), float(e_i)
+
+
+def timed(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def sweep(N, repeats, quick, budget_s):
+    ref_sim, ref_run = dynsim_run(N, 1e-11)
+    ref = outputs_on_grid_dynsim(ref_run())
+    radau_ref = scipy_outputs(ref_sim, scipy_solver(ref_sim, "Radau", 1e-10)())
+    ref_check = errors(radau_ref, ref)
+    rows = []
+    rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]
+    for rtol in rtols:
+        sim, run = dynsim_run(N, rtol)
+        t, res = timed(run, repeats)
+        rows.append(("dynsim (IDA)", rtol, t, *errors(outputs_on_grid_dynsim(res), ref), res.stats["steps"]))
+    for method in ("LSODA", "BDF", "Radau"):
+        sim, _ = dynsim_run(N, 1e-6)
+        for rtol in ([1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]):
+            run = scipy_solver(sim, method, rtol)
+            t0 = time.perf_counter()
+            sol = run()
+            first = time.perf_counter() - t0
+            if not sol.success:
+                rows.append((f"scipy {method}", rtol, float("nan"), float("nan"), float("nan"), 0))
+                continue
+            t = first if first > budget_s / 4 else timed(run, repeats)[0]
+            rows.append((f"scipy {method}", rtol, t, *errors(scipy_outputs(sim, sol), ref), len(sol.t)))
+            if first > budget_s:
+                break
+    return rows, ref_check
+
+
+def time_at_error(rows, solver, col):
+    """log-log interpolation of wall time at each target error for one solver (None outside its range)."""
+    pts = sorted((r[col], r[2]) for r in rows if r[0] == solver and np.isfinite(r[2]))
+    def at(target):
+        e = np.array([p[0] for p in pts])
+        t = np.array([p[1] for p in pts])
+        if len(e) < 2 or target < e.min() or target > e.max():
+            return None
+        order = np.argsort(e)
+        return float(np.exp(np.interp(np.log(target), np.log(e[order]), np.log(t[order]))))
+    return at
+
+
+def speedups(rows, targets=(1e-3, 1e-4, 1e-5)):
+    out = []
+    solvers = sorted({r[0] for r in rows if r[0].startswith("scipy")})
+    for col, what in ((3, "stretch"), (4, "current")):
+        for E in targets:
+            d = time_at_error(rows, "dynsim (IDA)", col)(E)
+            best = [(time_at_error(rows, s, col)(E), s) for s in solvers]
+            best = [b for b in best if b[0] is not None]
+            if d is None or not best:
+                out.append((what, E, d, None, None, None))
+                continue
+            tb, sb = min(best)
+            out.append((what, E, d, tb, sb, tb / d))
+    return out
+
+
+def scaling(Ns, repeats):
+    rows = []
+    for N in Ns:
+        sim, run = dynsim_run(N, 1e-6)
+        t, res = timed(run, repeats)
+        rows.append((N, sim.plan.storage, t, res.stats["steps"], res.stats["residual_evaluations"],
+                     res.stats["jacobian_evaluations"]))
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--N", type=int, nargs="+", default=[64, 512])
+    ap.add_argument("--scaling", type=int, nargs="*", default=[16, 64, 256, 1024, 4096])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--budget", type=float, default=60.0, help="stop tightening a scipy method past this many s")
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("RESULTS.md"))
+    a = ap.parse_args(argv)
+    lines = ["## Transient core: dynsim (IDA) against scipy solve_ivp (issue 3)", "",
+             f"Command: `.venv/bin/python benchmarks/bench_transient.py {' '.join(sys.argv[1:])}`".rstrip(), "",
+             "Reference scene `benchmarks/reference.py`: equibiaxial Gent (Jm 104.6), one viscous branch, inertia, "
+             "percolation sheet resistance 1 MOhm/sq (no memory), 1500 V bias + 1000 V sine at 200 Hz, 50 ms. "
+             "Errors: max over 2001 samples, stretch relative to its swing, current relative to its AC amplitude "
+             "(after the first 10 ms), against dynsim at rtol 1e-11. Time: median of "
+             f"{a.repeats} runs, wall seconds.", ""]
+    for N in a.N:
+        rows, check = sweep(N, a.repeats, a.quick, a.budget)
+        lines += [f"### N = {N}", "",
+                  f"Reference check: Radau at rtol 1e-10 differs from the reference by {check[0]:.1e} (stretch) "
+                  f"and {check[1]:.1e} (current).", "",
+                  "| solver | rtol | time [s] | stretch error | current error | steps or samples |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r[0]} | {r[1]:.0e} | {r[2]:.4f} | {r[3]:.2e} | {r[4]:.2e} | {r[5]} |" for r in rows]
+        lines += ["", "Speed-up at equal error (log-log interpolation; best scipy method at that error):", "",
+                  "| error in | target | dynsim [s] | best scipy [s] | method | speed-up |", "|---|---|---|---|---|---|"]
+        for what, E, d, tb, sb, ratio in speedups(rows):
+            if ratio is None:
+                lines.append(f"| {what} | {E:.0e} | {d if d is None else f'{d:.4f}'} | out of range | | |")
+            else:
+                lines.append(f"| {what} | {E:.0e} | {d:.4f} | {tb:.4f} | {sb} | {ratio:.1f}x |")
+        lines.append("")
+        print("\n".join(lines[-(len(rows) + 16):]), flush=True)
+    if a.scaling:
+        sc = scaling(a.scaling, a.repeats)
+        lines += ["### Cost against N (dynsim, rtol 1e-6)", "",
+                  "| N | Jacobian | time [s] | steps | residuals | Jacobians | time / time(previous N) |",
+                  "|---|---|---|---|---|---|---|"]
+        prev = None
+        for N, storage, t, steps, nfev, njev in sc:
+            ratio = "" if prev is None else f"{t / prev[1]:.2f} (N x{N / prev[0]:.0f})"
+            lines.append(f"| {N} | {storage} | {t:.4f} | {steps} | {nfev} | {njev} | {ratio} |")
+            prev = (N, t)
+        lines.append("")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    old = a.out.read_text() if a.out.exists() else ""
+    marker = "## Transient core"
+    keep = old[: old.index(marker)] if marker in old else old
+    rest = ""
+    if marker in old:
+        after = old[old.index(marker):]
+        nxt = after.find("\n## ", 1)
+        rest = after[nxt + 1:] if nxt >= 0 else ""
+    a.out.write_text((keep or "# Benchmark results\n\nMachine: 2 shared cores; times are medians, compare ratios.\n\n")
+                     + text + ("\n" + rest if rest else ""))
+
+
+if __name__ == "__main__":
+    main()
