@@ -18,6 +18,8 @@ def reference_scene(N: int = 64, rtol: float = 1e-6, linear_solver: str = "auto"
         "drive": {"waveform": "sine", "bias_V": 1500.0, "amplitude_V": 1000.0, "frequency_Hz": 200.0,
                   "series_resistance_ohm": 1e3},
         "load": {"prestretch": 1.5},
+        # scipy integrates the equations only: dynsim watches no events here either (same work)
+        "events": {"pull_in": "off", "gent_lock": "off", "percolation_loss": "off"},
         "analysis": {"kind": "transient", "t_end_s": 0.05, "segments": N, "rtol": rtol,
                      "linear_solver": linear_solver, "ledger": ledger, "output_points": 2001},
     })

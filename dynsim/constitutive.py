@@ -23,23 +23,29 @@ import numpy as np
 from .kinematics import Mode
 
 
+# These run in the residual at every call: plain float arithmetic (numpy arrays work too), no numpy scalars.
+_INF = float("inf")
+
+
 def _g(I1, Jm):
     return 1.0 - (I1 - 3.0) / Jm  # Jm = inf gives exactly 1
 
 
 def energy_density(I1, mu, Jm):
     """W(I1) [J/m^3] of a Gent (or neo-Hookean, Jm = inf) spring."""
-    if np.isinf(Jm):
+    if Jm == _INF:
         return 0.5 * mu * (I1 - 3.0)
     return -0.5 * mu * Jm * np.log(_g(I1, Jm))
 
 
 def dW_dI1(I1, mu, Jm):
+    if Jm == _INF:
+        return 0.5 * mu + 0.0 * I1
     return 0.5 * mu / _g(I1, Jm)
 
 
 def d2W_dI12(I1, mu, Jm):
-    if np.isinf(Jm):
+    if Jm == _INF:
         return 0.0 * I1
     return 0.5 * mu / (Jm * _g(I1, Jm) ** 2)
 

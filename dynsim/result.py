@@ -89,7 +89,7 @@ class TransientResult:
                 s_load, s_e, s_el, s_k, mv2 = sysm._stresses(lam, xi, el["v"])
                 v, I, r = el["v"], el["I"], el["r"]
                 C_seg = sysm.C0 * sysm.c0 / el["c"]
-                F = s_load + s_e - s_el - s_k.sum()
+                F = s_load + s_e - s_el - sum(s_k)
                 rate = sysm._stretch_rate(t[j], lam, w, xi, F)
                 vals = {
                     "time_s": t[j], "stretch": lam, "stretch_rate_per_s": rate if rate is not None else np.nan,
@@ -101,9 +101,9 @@ class TransientResult:
                     "capacitance_F": C_seg * sysm.N, "electrode_resistance_ohm": el["R_line"],
                     "sheet_resistance_ohm_per_sq": sysm.sheet(lam, max(lam_max[j], lam))[0],
                     "far_end_voltage_V": v[-1], "mean_square_voltage_V2": mv2,
-                    "maxwell_stress_Pa": s_e, "elastic_stress_Pa": s_el, "viscous_stress_Pa": s_k.sum(),
+                    "maxwell_stress_Pa": s_e, "elastic_stress_Pa": s_el, "viscous_stress_Pa": sum(s_k),
                     "load_stress_Pa": s_load,
-                    "reaction_force_N": (s_el + s_k.sum() - s_e) * mech.face_area if sysm.prescribed else 0.0,
+                    "reaction_force_N": (s_el + sum(s_k) - s_e) * mech.face_area if sysm.prescribed else 0.0,
                     "electrostatic_energy_J": float(np.sum(0.5 * sysm.C0 * u * v)),
                     "elastic_energy_J": self._elastic_energy(lam, xi),
                     "kinetic_energy_J": mech.kinetic_energy(w) if w is not None else 0.0,

@@ -132,8 +132,11 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     mass = system.mass
 
+    rhs = system.rhs
+
     def resfn(t, y, yp, res):
-        res[:] = mass * yp - system.rhs(t, y)
+        np.multiply(mass, yp, out=res)
+        res -= rhs(t, y)
 
     jacfn, extra = _jacfn_factory(system, storage)
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=100000,

@@ -143,37 +143,37 @@ class DeaSystem:
 
     # -- evaluation shared by rhs, Jacobian and outputs ---------------------------------------------------
     def _unpack(self, y):
-        lam = y[..., self.iL] + self.lam0
-        w = y[..., self.iW] if self.inertia else None
-        xi = y[..., self.sX] + self.lam0
-        u = y[..., self.sU]
+        lam = float(y[self.iL]) + self.lam0
+        w = float(y[self.iW]) if self.inertia else None
+        xi = y[self.sX] + self.lam0
+        u = y[self.sU]
         return lam, w, xi, u
 
     def _electrical(self, t, lam, u):
-        """Segment voltages, link resistances and currents at one state (scalars / 1-D arrays)."""
-        mech, line = self.mech, self.line
-        c, dc = mech.mode.cap(lam), mech.mode.dcap(lam)
+        """Segment voltages, link resistances and currents at one state (lam a float, u a 1-D array)."""
+        mode, line, N = self.mech.mode, self.line, self.N
+        c, dc = mode.cap(lam), mode.dcap(lam)
         a = self.c0 / c  # dv/du
         v = u * a
-        lam_max = max(self.lam_max, lam)
-        R_sq, dR_sq = self.sheet(lam, lam_max)
+        R_sq, dR_sq = self.sheet(lam, max(self.lam_max, lam))
         R_line, dR_line = line.line_resistance(R_sq, dR_sq, lam)
         r = line.share * R_line
         i0, di0_dv1, di0_dr1 = self.port.current(t, v[0], r[0])
-        I = np.empty(self.N + 1)
+        I = np.empty(N + 1)
         I[0] = i0
-        I[1:-1] = (v[:-1] - v[1:]) / r[1:] if self.N > 1 else I[1:-1]
-        I[-1] = 0.0
+        if N > 1:
+            I[1:N] = (v[:-1] - v[1:]) * (N / R_line)  # links 2..N are R / N each
+        I[N] = 0.0
         return dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r=r, I=I,
                     di0_dv1=di0_dv1, di0_dr1=di0_dr1)
 
     def _stresses(self, lam, xi, v):
-        """Force balance terms (MODEL.md section 4) [Pa]."""
+        """Force balance terms (MODEL.md section 4) [Pa]; s_k is the list of branch stresses."""
         mech = self.mech
-        mean_v2 = float(np.mean(v * v))
+        mean_v2 = float(np.dot(v, v)) / self.N
         s_e = mech.maxwell_coefficient(lam) * mean_v2
         s_el = mech.elastic_stress(lam)
-        s_k = np.array([con.branch_stress(mech.mode, lam, xi[k], mu, J) for k, (mu, J, _) in enumerate(self.branches)])
+        s_k = [con.branch_stress(mech.mode, lam, float(xi[k]), mu, J) for k, (mu, J, _) in enumerate(self.branches)]
         s_load = 0.0 if self.prescribed else mech.load_stress(lam)
         return s_load, s_e, s_el, s_k, mean_v2
 
@@ -184,7 +184,7 @@ class DeaSystem:
         lam, w, xi, u = self._unpack(y)
         el = self._electrical(t, lam, u)
         s_load, s_e, s_el, s_k, _ = self._stresses(lam, xi, el["v"])
-        F = s_load + s_e - s_el - s_k.sum()
+        F = s_load + s_e - s_el - sum(s_k)
         f = np.empty(self.n)
         # balances: mechanics
         if self.prescribed:
@@ -231,10 +231,10 @@ class DeaSystem:
         if self.inertia and mech.c_d > 0:
             p[4] = mV * mech.c_d * w * w
         elif self.damped and not self.prescribed:
-            F = s_e - s_el - s_k.sum() + mech.load_stress(lam)
+            F = s_e - s_el - sum(s_k) + mech.load_stress(lam)
             p[4] = mV * F * F / mech.c_d
         if self.prescribed:
-            s_presc = s_el + s_k.sum() - s_e  # stress the clamp exerts on the film
+            s_presc = s_el + sum(s_k) - s_e  # stress the clamp exerts on the film
             p[5] = -mV * s_presc * self.prescribed_stretch(t)[1][0]  # work of the film on the clamp
         return p
 
@@ -372,6 +372,8 @@ class DeaSystem:
                 names.append(name)
                 dirs.append(direction)
 
+        v2_fold = max(mech.voltage_squared(pull_in_stretch), 1.0) if pull_in_stretch is not None else 1.0
+
         def g(t, y):
             lam, _, _, u = self._unpack(y)
             out = []
@@ -383,8 +385,8 @@ class DeaSystem:
                 out.append(self.sheet.percolation_margin(lam, max(self.lam_max, lam)) - 1e-4 ** (1.0 / self.sheet.t))
             if "pull_in" in names:
                 # past the quasi-static fold with more voltage than any relaxed equilibrium there can hold
-                v = u * (self.c0 / mech.mode.cap(lam))
-                excess = (float(np.mean(v * v)) - mech.voltage_squared(lam)) / max(mech.voltage_squared(pull_in_stretch), 1.0)
+                mean_v2 = float(np.dot(u, u)) * (self.c0 / mech.mode.cap(lam)) ** 2 / self.N
+                excess = (mean_v2 - mech.voltage_squared(lam)) / v2_fold
                 out.append(min(lam - pull_in_stretch, excess))
             return np.array(out)
 
