@@ -93,11 +93,11 @@ def sweep(N, repeats, quick, budget_s):
     radau_ref = scipy_outputs(ref_sim, scipy_solver(ref_sim, "Radau", 1e-10)())
     ref_check = errors(radau_ref, ref)
     rows = []
-    rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]
+    rtols = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-3, 1e-5, 1e-7]
     for rtol in rtols:
         sim, run = dynsim_run(N, rtol)
         t, res = timed(run, repeats)
-        rows.append(("dynsim (IDA)", rtol, t, *errors(outputs_on_grid_dynsim(res), ref), res.stats["steps"]))
+        rows.append(("dynsim (IDA)", rtol, t, *errors(outputs_on_grid_dynsim(res), ref), res.stats["step_attempts"]))
     for method in ("LSODA", "BDF", "Radau"):
         sim, _ = dynsim_run(N, 1e-6)
         for rtol in ([1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]):
@@ -116,31 +116,40 @@ def sweep(N, repeats, quick, budget_s):
 
 
 def time_at_error(rows, solver, col):
-    """log-log interpolation of wall time at each target error for one solver (None outside its range)."""
+    """Wall time a solver needs for a target error: log-log interpolation between its runs; below its
+    loosest run's error the loosest run's time (an upper bound); None beyond its tightest run."""
     pts = sorted((r[col], r[2]) for r in rows if r[0] == solver and np.isfinite(r[2]))
+
     def at(target):
+        if not pts:
+            return None, ""
         e = np.array([p[0] for p in pts])
         t = np.array([p[1] for p in pts])
-        if len(e) < 2 or target < e.min() or target > e.max():
-            return None
-        order = np.argsort(e)
-        return float(np.exp(np.interp(np.log(target), np.log(e[order]), np.log(t[order]))))
+        if target < e.min():
+            return None, ""
+        if target > e.max():
+            return float(t[np.argmax(e)]), "<="
+        return float(np.exp(np.interp(np.log(target), np.log(e), np.log(t)))), ""
     return at
 
 
 def speedups(rows, targets=(1e-3, 1e-4, 1e-5)):
+    """(error kind, target, dynsim time, bound, best scipy time, method, speed-up text) per target."""
     out = []
     solvers = sorted({r[0] for r in rows if r[0].startswith("scipy")})
     for col, what in ((3, "stretch"), (4, "current")):
         for E in targets:
-            d = time_at_error(rows, "dynsim (IDA)", col)(E)
-            best = [(time_at_error(rows, s, col)(E), s) for s in solvers]
-            best = [b for b in best if b[0] is not None]
-            if d is None or not best:
-                out.append((what, E, d, None, None, None))
+            d, d_bound = time_at_error(rows, "dynsim (IDA)", col)(E)
+            cands = [(time_at_error(rows, s, col)(E), s) for s in solvers]
+            cands = [((t, b), s) for (t, b), s in cands if t is not None]
+            if d is None or not cands:
+                out.append((what, E, d, None, None, "n/a (not reached)"))
                 continue
-            tb, sb = min(best)
-            out.append((what, E, d, tb, sb, tb / d))
+            (tb, b_bound), sb = min(cands)
+            ratio = tb / d
+            exact = not d_bound and not b_bound
+            text = f"{ratio:.1f}x" if exact else (f">= {ratio:.1f}x" if d_bound and not b_bound else f"~{ratio:.1f}x (both bounds)")
+            out.append((what, E, d, tb, sb, text))
     return out
 
 
@@ -149,7 +158,7 @@ def scaling(Ns, repeats):
     for N in Ns:
         sim, run = dynsim_run(N, 1e-6)
         t, res = timed(run, repeats)
-        rows.append((N, sim.plan.storage, t, res.stats["steps"], res.stats["residual_evaluations"],
+        rows.append((N, sim.plan.storage, t, res.stats["step_attempts"], res.stats["residual_evaluations"],
                      res.stats["jacobian_evaluations"]))
     return rows
 
@@ -175,22 +184,24 @@ def main(argv=None):
         lines += [f"### N = {N}", "",
                   f"Reference check: Radau at rtol 1e-10 differs from the reference by {check[0]:.1e} (stretch) "
                   f"and {check[1]:.1e} (current).", "",
-                  "| solver | rtol | time [s] | stretch error | current error | steps or samples |",
+                  "| solver | rtol | time [s] | stretch error | current error | step attempts (dynsim) / samples |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {r[0]} | {r[1]:.0e} | {r[2]:.4f} | {r[3]:.2e} | {r[4]:.2e} | {r[5]} |" for r in rows]
-        lines += ["", "Speed-up at equal error (log-log interpolation; best scipy method at that error):", "",
+        lines += ["", "Speed-up at equal error: log-log interpolation of each solver's time against its error; where even "
+                  "dynsim's loosest run is more accurate than the target, its time is an upper bound and the speed-up "
+                  "a lower bound (>=). Best scipy method at that error:", "",
                   "| error in | target | dynsim [s] | best scipy [s] | method | speed-up |", "|---|---|---|---|---|---|"]
-        for what, E, d, tb, sb, ratio in speedups(rows):
-            if ratio is None:
-                lines.append(f"| {what} | {E:.0e} | {d if d is None else f'{d:.4f}'} | out of range | | |")
+        for what, E, d, tb, sb, text in speedups(rows):
+            if tb is None:
+                lines.append(f"| {what} | {E:.0e} | {'-' if d is None else f'{d:.4f}'} | - | | {text} |")
             else:
-                lines.append(f"| {what} | {E:.0e} | {d:.4f} | {tb:.4f} | {sb} | {ratio:.1f}x |")
+                lines.append(f"| {what} | {E:.0e} | {d:.4f} | {tb:.4f} | {sb} | {text} |")
         lines.append("")
         print("\n".join(lines[-(len(rows) + 16):]), flush=True)
     if a.scaling:
         sc = scaling(a.scaling, a.repeats)
         lines += ["### Cost against N (dynsim, rtol 1e-6)", "",
-                  "| N | Jacobian | time [s] | steps | residuals | Jacobians | time / time(previous N) |",
+                  "| N | Jacobian | time [s] | step attempts | residuals | Jacobians | time / time(previous N) |",
                   "|---|---|---|---|---|---|---|"]
         prev = None
         for N, storage, t, steps, nfev, njev in sc:

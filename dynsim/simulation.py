@@ -32,14 +32,19 @@ class Simulation:
         el = s._electrical(t, lam, u)
         return el["v"][0] + el["r"][0] * el["I"][0]
 
-    def run(self) -> TransientResult:
-        """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene."""
+    def run(self, output_times: np.ndarray | None = None) -> TransientResult:
+        """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
+
+        ``output_times`` [s] (default: ``analysis.output_points`` uniform samples) are where IDA returns the
+        solution, interpolated by IDA itself."""
         a = self.scene.analysis
+        if output_times is None:
+            output_times = np.linspace(0.0, a.t_end_s, a.output_points)
         sol = integrate(self.system, a.t_end_s, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
                         first_step=self.plan.first_step, voltage_of=self._terminal_voltage,
-                        output_times=np.linspace(0.0, a.t_end_s, a.output_points))
+                        output_times=output_times)
         return TransientResult(self.system, sol, self.plan)
 
 

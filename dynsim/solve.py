@@ -133,8 +133,12 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     mass = system.mass
 
     rhs = system.rhs
+    last_t = [np.nan, 0]  # distinct residual times = step attempts (scikit-sundae exposes no step counter)
 
     def resfn(t, y, yp, res):
+        if t != last_t[0]:
+            last_t[0] = t
+            last_t[1] += 1
         np.multiply(mass, yp, out=res)
         res -= rhs(t, y)
 
@@ -192,6 +196,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         if stopped:
             break
     stats["wall_time_s"] = time.perf_counter() - wall0
+    stats["step_attempts"] = last_t[1]
     ys_arr = np.array(ys)
     if not np.all(np.isfinite(ys_arr)):
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))

@@ -145,7 +145,7 @@ class DeaSystem:
     def _unpack(self, y):
         lam = float(y[self.iL]) + self.lam0
         w = float(y[self.iW]) if self.inertia else None
-        xi = y[self.sX] + self.lam0
+        xi = (y[self.sX] + self.lam0).tolist()
         u = y[self.sU]
         return lam, w, xi, u
 
@@ -173,7 +173,7 @@ class DeaSystem:
         mean_v2 = float(np.dot(v, v)) / self.N
         s_e = mech.maxwell_coefficient(lam) * mean_v2
         s_el = mech.elastic_stress(lam)
-        s_k = [con.branch_stress(mech.mode, lam, float(xi[k]), mu, J) for k, (mu, J, _) in enumerate(self.branches)]
+        s_k = [con.branch_stress(mech.mode, lam, x, mu, J) for x, (mu, J, _) in zip(xi, self.branches)]
         s_load = 0.0 if self.prescribed else mech.load_stress(lam)
         return s_load, s_e, s_el, s_k, mean_v2
 
@@ -196,8 +196,8 @@ class DeaSystem:
             f[self.iL] = F / mech.c_d
         else:
             f[self.iL] = F / mech.mu_a  # algebraic: scaled force balance
-        for k, (mu, J, eta) in enumerate(self.branches):
-            f[self.sX.start + k] = con.branch_flow_rate(mech.mode, lam, xi[k], mu, J, eta)
+        if self.K:
+            f[self.sX] = [con.branch_flow_rate(mech.mode, lam, x, mu, J, eta) for x, (mu, J, eta) in zip(xi, self.branches)]
         # balances: charge of each segment, in and out through its links
         I = el["I"]
         f[self.sU] = (I[:-1] - I[1:]) / self.C0

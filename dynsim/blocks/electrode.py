@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import Mode
+from ..spice.expr import maximum, where
 from ..scene import Electrodes
 
 
@@ -47,34 +48,36 @@ class SheetResistance:
     def from_scene(cls, e: Electrodes, mode: Mode, lam_dep: float) -> "SheetResistance":
         return cls(e.law, e.sheet_resistance_ohm_per_sq, e.density_ratio, e.exponent, e.memory, mode, lam_dep)
 
-    def percolation_margin(self, lam: float, lam_max: float) -> float:
+    def percolation_margin(self, lam, lam_max):
         """X / (D - 1): 1 at deposition, 0 at the loss of percolation (constant law: always 1)."""
         if self.law == "constant":
             return 1.0
         return self._X(lam, lam_max)[0] / (self.D - 1.0)
 
-    def _X(self, lam: float, lam_max: float) -> tuple[float, float]:
+    def _X(self, lam, lam_max):
         mode = self.mode
         A0 = mode.area_stretch(self.lam_dep)
         A_rel = mode.area_stretch(lam) / A0
         dA_rel = (2.0 * lam if mode.multiplicity == 2 else 1.0) / A0
         X = self.D / A_rel
         dX = -self.D * dA_rel / (A_rel * A_rel)
-        if self.memory and lam < lam_max:
+        if self.memory:
             # unloading below the remembered maximum raises the threshold to rho_c lam_max / lam
-            X -= lam_max / lam
-            dX += lam_max / (lam * lam)
+            below = lam < lam_max
+            X = X - where(below, lam_max / lam, 1.0)
+            dX = dX + where(below, lam_max / (lam * lam), 0.0)
         else:
-            X -= 1.0
+            X = X - 1.0
         return X, dX
 
-    def __call__(self, lam: float, lam_max: float) -> tuple[float, float]:
-        """Return ``(R_sq, dR_sq/dlam)`` at stretch ``lam`` (a float) with remembered maximum ``lam_max``."""
-        if self.law == "constant" or self.R_sq0 == 0.0:
+    def __call__(self, lam, lam_max):
+        """Return ``(R_sq, dR_sq/dlam)`` at stretch ``lam`` with remembered maximum ``lam_max``. Floats give
+        floats; :class:`~dynsim.spice.expr.Sym` arguments give the ngspice expressions of the same law."""
+        if self.law == "constant" or (isinstance(self.R_sq0, float) and self.R_sq0 == 0.0):
             return self.R_sq0, 0.0
         X, dX = self._X(lam, lam_max)
         # a Newton iterate may step past the threshold before the event stops the run: keep R finite
-        X = max(X, _X_FLOOR * (self.D - 1.0))
+        X = maximum(X, _X_FLOOR * (self.D - 1.0))
         R = self.R_sq0 * ((self.D - 1.0) / X) ** self.t
         return R, -self.t * R * dX / X
 

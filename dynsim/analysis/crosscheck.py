@@ -1,0 +1,77 @@
+"""Cross-check: the same scene through IDA and through ngspice (the exported deck), compared point by point.
+
+dynsim runs once to find where it stops (a stopping event ends it early), ngspice runs to that time, and
+dynsim then returns its solution at ngspice's own time points (IDA interpolation), so the comparison involves
+no resampling of either trace; that second dynsim run is the one timed. Deviations are relative to dynsim's stretch swing and
+to its peak current.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SpiceError
+from ..scene import Scene
+from ..simulation import Simulation
+from ..spice.export import SpiceSettings, transient_deck
+from ..spice.ngspice import run_ngspice
+
+
+@dataclass
+class CrossCheck:
+    time_s: np.ndarray
+    stretch_dynsim: np.ndarray
+    stretch_ngspice: np.ndarray
+    current_dynsim_A: np.ndarray
+    current_ngspice_A: np.ndarray
+    max_rel_dev_stretch: float
+    max_rel_dev_current: float
+    dynsim_wall_time_s: float
+    ngspice_wall_time_s: float
+    settings: dict = field(default_factory=dict)
+    segments: int = 0
+
+    def summary(self) -> dict:
+        return {
+            "max_rel_dev_stretch": self.max_rel_dev_stretch,
+            "max_rel_dev_current": self.max_rel_dev_current,
+            "dynsim_wall_time_s": self.dynsim_wall_time_s,
+            "ngspice_wall_time_s": self.ngspice_wall_time_s,
+            "time_ratio_dynsim_over_ngspice": self.dynsim_wall_time_s / self.ngspice_wall_time_s,
+            "segments_N": self.segments,
+            "points_compared": int(len(self.time_s)),
+            "ngspice_settings": self.settings,
+        }
+
+
+def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: float = 900.0) -> CrossCheck:
+    """Run ``scene`` (a transient) through IDA and ngspice and compare stretch and terminal current."""
+    if scene.analysis.kind != "transient":
+        raise SpiceError(f"crosscheck compares transients; scene '{scene.name}' asks for '{scene.analysis.kind}'")
+    settings = settings or SpiceSettings()
+    sim = Simulation(scene)
+    # a stopping event (pull-in, lock, percolation) ends dynsim's run: ngspice, which has no events, runs
+    # to the same time only (past a pull-in it would chase the runaway)
+    t_stop = float(sim.run().t[-1])
+    deck = transient_deck(sim.system, t_end=t_stop, settings=settings)
+    ng = run_ngspice(deck, timeout_s=timeout_s)
+    tran = ng.plot("Transient")
+    t_ng = tran["time"]
+    t0 = time.perf_counter()
+    res = sim.run(output_times=t_ng)
+    dyn_wall = time.perf_counter() - t0
+    t_d = res["time_s"]
+    # compare where both have the solution: up to a stopping event of dynsim
+    keep = t_ng <= t_d[-1] * (1 + 1e-12)
+    t = t_ng[keep]
+    lam_ng, i_ng = tran["v(lam)"][keep], -tran["i(vsrc)"][keep]
+    lam_d = np.interp(t, t_d, res["stretch"])
+    i_d = np.interp(t, t_d, res["current_A"])
+    swing = max(np.ptp(lam_d), 1e-12)
+    peak = max(np.max(np.abs(i_d)), 1e-300)
+    return CrossCheck(t, lam_d, lam_ng, i_d, i_ng, float(np.max(np.abs(lam_d - lam_ng)) / swing),
+                      float(np.max(np.abs(i_d - i_ng)) / peak), dyn_wall, ng.wall_time_s, settings.to_dict(),
+                      sim.system.N)

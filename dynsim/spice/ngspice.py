@@ -1,0 +1,67 @@
+"""Running ngspice 39 (as Debian ships it) in batch mode: ``ngspice -b -r out.raw deck.cir``.
+
+PySpice's own runners trip over ngspice 39 (the subprocess mode cannot parse the raw file after the
+``Note:`` line; the shared mode wants ``libngspice.so`` and treats stderr notes as errors), so dynsim builds
+netlists with PySpice and runs the binary itself with a timeout. ngspice's own error lines are surfaced on
+failure.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import SpiceError
+from .rawfile import RawPlot, read_raw
+
+_ERROR_LINES = re.compile(r"(error|aborted|too small|singular|not found|unknown|fatal)", re.IGNORECASE)
+
+
+@dataclass
+class NgspiceRun:
+    plots: list[RawPlot]
+    wall_time_s: float
+    log: str
+
+    def plot(self, name_prefix: str) -> RawPlot:
+        for p in self.plots:
+            if p.name.lower().startswith(name_prefix.lower()):
+                return p
+        raise SpiceError(f"ngspice produced no '{name_prefix}' plot; it produced {[p.name for p in self.plots]}")
+
+
+def ngspice_path() -> str:
+    path = shutil.which("ngspice")
+    if path is None:
+        raise SpiceError("ngspice is not installed: apt-get install ngspice (see the README)")
+    return path
+
+
+def run_ngspice(deck: str, timeout_s: float = 600.0, keep_dir: Path | None = None) -> NgspiceRun:
+    """Run ``deck`` in batch mode and read its raw file. Raises SpiceError with ngspice's messages."""
+    exe = ngspice_path()
+    with tempfile.TemporaryDirectory(prefix="dynsim_ng_") as tmp:
+        work = Path(keep_dir) if keep_dir else Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        cir, raw = work / "deck.cir", work / "out.raw"
+        cir.write_text(deck if deck.rstrip().endswith(".end") else deck.rstrip() + "\n.end\n")
+        t0 = time.perf_counter()
+        try:
+            p = subprocess.run([exe, "-b", "-r", str(raw), str(cir)], capture_output=True, text=True,
+                               timeout=timeout_s, cwd=work)
+        except subprocess.TimeoutExpired:
+            raise SpiceError(f"ngspice did not finish within {timeout_s:g} s") from None
+        wall = time.perf_counter() - t0
+        log = p.stdout + p.stderr
+        bad = [ln.strip() for ln in log.splitlines() if _ERROR_LINES.search(ln)]
+        if p.returncode != 0 or not raw.exists() or any("aborted" in b.lower() for b in bad):
+            raise SpiceError("ngspice failed: " + ("; ".join(bad) or f"exit status {p.returncode}"))
+        plots = read_raw(raw)
+    if any(len(next(iter(pl.data.values()))) == 0 for pl in plots):
+        raise SpiceError("ngspice wrote an empty plot: " + ("; ".join(bad) or "no message"))
+    return NgspiceRun(plots, wall, log)
