@@ -1,4 +1,4 @@
-"""Command line: ``dynsim run``, ``dynsim scenes``, ``dynsim keys``.
+"""Command line: ``dynsim run``, ``dynsim netlist``, ``dynsim crosscheck``, ``dynsim scenes``, ``dynsim keys``.
 
 Exit status: 0 success, 2 bad scene or bad arguments (nothing is written), 1 a run that failed (for example a
 solver failure, whose message names the time, the state and a hint).
@@ -31,6 +31,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene TOML file or built-in scene name")
     r.add_argument("--out", "-o", required=True, type=Path, help="output directory (created if missing)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    nl = sub.add_parser("netlist", help="export a scene as an ngspice netlist (complete deck or the .subckt)",
+                        description="Write SCENE as an ngspice netlist of the same model: a complete deck that runs "
+                                    "the scene's drive (.tran from rest), or with --subckt only the actuator's "
+                                    ".subckt (pins: tab ret lam force) for your own circuits. See docs/spice.md.")
+    nl.add_argument("scene", help="scene TOML file or built-in scene name")
+    nl.add_argument("-o", "--output", required=True, type=Path, help="netlist file to write (.cir)")
+    nl.add_argument("--subckt", action="store_true", help="write only the .subckt block")
+    cc = sub.add_parser("crosscheck", help="run IDA and ngspice on the same scene and compare them",
+                        description="Run SCENE (a transient) through dynsim's IDA core and through ngspice on the "
+                                    "exported deck; write both traces (crosscheck.csv), deviation plots and "
+                                    "summary.json key 'crosscheck' (max_rel_dev_stretch, max_rel_dev_current, wall "
+                                    "times, ngspice settings).")
+    cc.add_argument("scene", help="scene TOML file or built-in scene name")
+    cc.add_argument("--out", "-o", required=True, type=Path, help="output directory")
     sub.add_parser("scenes", help="list the built-in example scenes",
                    description="List the built-in example scenes with their descriptions and file paths.")
     k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
@@ -65,13 +79,62 @@ def _cmd_keys(section: str | None, markdown: bool = False) -> int:
     return 0
 
 
-def _cmd_run(args) -> int:
+def _load(args):
     try:
         scene = builtin.load(args.scene)
-        if args.no_plots:
+        if getattr(args, "no_plots", False):
             scene.outputs.plots = False
+        return scene
     except SceneError as exc:
         print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
+        return None
+
+
+def _cmd_netlist(args) -> int:
+    scene = _load(args)
+    if scene is None:
+        return 2
+    from .spice.export import export_netlist, subckt_text
+    from .system import DeaSystem
+
+    try:
+        if args.subckt:
+            from .plan import make_plan
+
+            p = make_plan(scene)
+            text = subckt_text(DeaSystem(scene, p.segments, p.lumped, p.inertia, ledger=False))
+        else:
+            text = export_netlist(scene)
+    except DynsimError as exc:
+        print(f"dynsim: cannot export {args.scene}: {exc}", file=sys.stderr)
+        return 1
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(text if text.endswith("\n") else text + "\n")
+    print(f"dynsim: wrote {args.output}")
+    return 0
+
+
+def _cmd_crosscheck(args) -> int:
+    scene = _load(args)
+    if scene is None:
+        return 2
+    from .jobs import run_crosscheck
+
+    try:
+        s = run_crosscheck(scene, args.out)["crosscheck"]
+    except DynsimError as exc:
+        print(f"dynsim: crosscheck failed: {exc}", file=sys.stderr)
+        return 1
+    print(f"dynsim: {scene.name} crosscheck -> {args.out}/summary.json")
+    print(f"  max deviation: stretch {s['max_rel_dev_stretch']:.2e} of its swing, current "
+          f"{s['max_rel_dev_current']:.2e} of its peak; wall time dynsim {s['dynsim_wall_time_s']:.3f} s, "
+          f"ngspice {s['ngspice_wall_time_s']:.3f} s")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    scene = _load(args)
+    if scene is None:
         return 2
     from .jobs import run_scene
 
@@ -102,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_scenes()
     if args.command == "keys":
         return _cmd_keys(args.section, args.markdown)
+    if args.command == "netlist":
+        return _cmd_netlist(args)
+    if args.command == "crosscheck":
+        return _cmd_crosscheck(args)
     return _cmd_run(args)
 
 

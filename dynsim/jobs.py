@@ -89,3 +89,33 @@ def run_scene(scene: Scene, out: Path) -> dict:
     summary = {"scene": scene.name, "analysis": scene.analysis.kind, **results, "parameters": scene.to_dict()}
     report.write_summary(out / "summary.json", summary)
     return summary
+
+
+def run_crosscheck(scene: Scene, out: Path) -> dict:
+    """IDA against ngspice on the same scene: both traces, deviations, ``summary.json`` key ``crosscheck``."""
+    from .analysis.crosscheck import crosscheck
+
+    c = crosscheck(scene)
+    out.mkdir(parents=True, exist_ok=True)
+    report.write_csv(out / "crosscheck.csv", {
+        "time_s": c.time_s, "stretch_dynsim": c.stretch_dynsim, "stretch_ngspice": c.stretch_ngspice,
+        "current_dynsim_A": c.current_dynsim_A, "current_ngspice_A": c.current_ngspice_A,
+    })
+    files = ["crosscheck.csv"]
+    if scene.outputs.plots:
+        swing = max(float(c.stretch_dynsim.max() - c.stretch_dynsim.min()), 1e-300)
+        peak = max(float(abs(c.current_dynsim_A).max()), 1e-300)
+        fig = plots.plot_timeseries(c.time_s, {
+            "stretch [-]": c.stretch_dynsim, "current [A]": c.current_dynsim_A,
+            "stretch dev / swing": (c.stretch_ngspice - c.stretch_dynsim) / swing,
+            "current dev / peak": (c.current_ngspice_A - c.current_dynsim_A) / peak,
+        })
+        fig.axes[0].plot(c.time_s, c.stretch_ngspice, "--", label="ngspice")
+        fig.axes[1].plot(c.time_s, c.current_ngspice_A, "--", label="ngspice")
+        fig.axes[0].legend(["dynsim (IDA)", "ngspice"], fontsize=8)
+        plots.save(fig, out / "crosscheck.png")
+        files.append("crosscheck.png")
+    summary = {"scene": scene.name, "analysis": "crosscheck", "crosscheck": c.summary(), "files": files,
+               "parameters": scene.to_dict()}
+    report.write_summary(out / "summary.json", summary)
+    return summary

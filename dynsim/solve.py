@@ -241,10 +241,19 @@ def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops
 def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of):
     """The whole segment in one call (IDA's loop in C, outputs interpolated by IDA at tspan); IDA itself
     stops at terminal ('stop') events and appends the event state."""
-    res = solver.solve(tspan, y, yp)
-    if not res.success:
-        raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
-    out = [(float(t), res.y[j], res.yp[j], system.lam_max) for j, t in enumerate(res.t) if j > 0]
+    if len(tspan) == 2:
+        # scikit-sundae's solve() returns every internal step for a two-point span: step to the end instead
+        solver.init_step(tspan[0], y, yp)
+        res = solver.step(float(tspan[1]), method="normal", tstop=float(tspan[1]))
+        if not res.success:
+            raise _failure(system, res, float(res.t), res.y, voltage_of)
+        ts_, ys_, yps_ = [float(res.t)], [res.y], [res.yp]
+    else:
+        res = solver.solve(tspan, y, yp)
+        if not res.success:
+            raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
+        ts_, ys_, yps_ = res.t[1:], res.y[1:], res.yp[1:]
+    out = [(float(t), ys_[j], yps_[j], system.lam_max) for j, t in enumerate(ts_)]
     events = []
     if res.i_events is not None:
         for row, t_ev, y_ev in zip(res.i_events, res.t_events, res.y_events):

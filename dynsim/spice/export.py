@@ -185,14 +185,14 @@ def _default_max_step(scene: Scene, t_end: float) -> float:
     return h
 
 
-def _driven_circuit(system: DeaSystem, t_end: float) -> Circuit:
+def _driven_circuit(system: DeaSystem, t_end: float, ac: bool = False) -> Circuit:
     scene = system.scene
     c = Circuit(f"dynsim export of scene '{scene.name}'")
     sub = actuator_subckt(system)
     c.subcircuit(sub)
     R_s = scene.drive.series_resistance_ohm
     drive_node = "src" if R_s > 0 else "tab"
-    c.V("src", drive_node, c.gnd, _source_spec(scene, t_end))
+    c.V("src", drive_node, c.gnd, _source_spec(scene, t_end) + (" AC 1" if ac else ""))
     if R_s > 0:
         c.R("s", "src", "tab", R_s)
     c.V("force", "force", c.gnd, "DC 0")
@@ -207,9 +207,7 @@ def subckt_text(system: DeaSystem) -> str:
 
 def small_signal_deck(system: DeaSystem, f_start: float, f_stop: float, points_per_decade: int = 20) -> str:
     """The deck's ``.ac`` about its operating point (the source at its DC value, the film relaxed there)."""
-    c = _driven_circuit(system, system.scene.analysis.t_end_s)
-    src = c["Vsrc"]
-    src.dc_value = f"{src.dc_value} AC 1"
+    c = _driven_circuit(system, system.scene.analysis.t_end_s, ac=True)
     c.raw_spice = f".ac dec {points_per_decade} {num(f_start)} {num(f_stop)}"
     return str(c)
 
