@@ -78,7 +78,101 @@ def run_transient(scene: Scene, out: Path) -> dict:
     return summary
 
 
-JOBS: dict[str, Callable[[Scene, Path], dict]] = {"quasistatic": run_quasistatic, "transient": run_transient}
+def _fr_columns(frs: dict) -> dict:
+    cols = {"f_Hz": next(iter(frs.values())).f_Hz}
+    for fr in frs.values():
+        cols.update({k: v for k, v in fr.columns().items() if k != "f_Hz"})
+    return cols
+
+
+def _fr_summary(frs: dict) -> dict:
+    out = {"f_Hz": next(iter(frs.values())).f_Hz}
+    for n, fr in frs.items():
+        out[n] = {"unit": fr.unit, "magnitude": fr.magnitude, "phase_deg": fr.phase_deg}
+    return out
+
+
+def run_small_signal(scene: Scene, out: Path) -> dict:
+    """Small-signal transfer functions about the DC operating point: ``frequency.csv``, Bode/Nyquist plots."""
+    from .analysis.frequency import small_signal
+
+    t0 = time.perf_counter()
+    frs = small_signal(scene)
+    wall = time.perf_counter() - t0
+    report.write_csv(out / "frequency.csv", _fr_columns(frs))
+    files = ["frequency.csv"]
+    if scene.outputs.plots:
+        for n, fr in frs.items():
+            plots.save(fr.bode(), out / f"bode_{n}.png")
+            files.append(f"bode_{n}.png")
+        if "admittance_S" in frs:
+            plots.save(frs["admittance_S"].nyquist(), out / "nyquist_admittance_S.png")
+            files.append("nyquist_admittance_S.png")
+    meta = next(iter(frs.values())).meta
+    return {"frequency": {**_fr_summary(frs), **meta}, "files": files, "wall_time_s": wall}
+
+
+def run_large_signal(scene: Scene, out: Path) -> dict:
+    """Periodic steady states over the frequency grid: harmonics, THD, loops; small signal beside it."""
+    from .analysis.frequency import large_signal, small_signal
+
+    t0 = time.perf_counter()
+    sweep = large_signal(scene, outputs=["stretch", "current_A"])
+    wall = time.perf_counter() - t0
+    ss = small_signal(scene, sweep.f_Hz, ["stretch", "current_A"])
+    fund = {"stretch": sweep.fundamental("stretch", "1/V"), "current_A": sweep.fundamental("current_A", "A/V")}
+    report.write_csv(out / "frequency.csv", _fr_columns(fund))
+    files = ["frequency.csv"]
+    if scene.outputs.plots:
+        for n in fund:
+            fig = ss[n].bode(label="small signal", marker="o", ls="none", mfc="none")
+            fund[n].bode(ax=fig.axes, label="large signal (fundamental)")
+            fig.axes[0].legend(fontsize=8)
+            plots.save(fig, out / f"bode_{n}.png")
+            files.append(f"bode_{n}.png")
+        plots.save(plots.plot_loops(sweep), out / "hysteresis_loops.png")
+        files.append("hysteresis_loops.png")
+    return {"frequency": {**_fr_summary(fund), "view": "large signal, fundamental per volt of amplitude",
+                          "amplitude_V": sweep.amplitude_V, "bias_V": sweep.bias_V,
+                          "harmonics": {"stretch": sweep.table("stretch"), "current_A": sweep.table("current_A")},
+                          "steady_state_detection": sweep.states[0].criterion if sweep.states else None},
+            "files": files, "wall_time_s": wall}
+
+
+def run_blocking(scene: Scene, out: Path) -> dict:
+    """Blocking force against frequency, normalized to DC, both views, with the -3 dB bandwidth."""
+    from .analysis.blocking import blocking_force
+
+    t0 = time.perf_counter()
+    b = blocking_force(scene)
+    wall = time.perf_counter() - t0
+    report.write_csv(out / "blocking_frequency.csv", b.small_signal.columns())
+    files = ["blocking_frequency.csv"]
+    if b.large_signal is not None:
+        report.write_csv(out / "blocking_frequency_large_signal.csv", b.large_signal.columns())
+        files.append("blocking_frequency_large_signal.csv")
+    if scene.outputs.plots:
+        fig = b.small_signal.bode(label="small signal")
+        if b.large_signal is not None:
+            b.large_signal.bode(ax=fig.axes, label="large signal", marker="o", ls="none", mfc="none")
+        if b.bandwidth_3db_Hz:
+            for ax in fig.axes:
+                ax.axvline(b.bandwidth_3db_Hz, color="r", ls=":", lw=1)
+        fig.axes[0].legend(fontsize=8)
+        plots.save(fig, out / "blocking_force.png")
+        files.append("blocking_force.png")
+    freq = {"f_Hz": b.small_signal.f_Hz, "blocked_force_normalized": {
+        "magnitude": b.small_signal.magnitude, "phase_deg": b.small_signal.phase_deg}, **b.summary()}
+    if b.large_signal is not None:
+        freq["large_signal"] = {"f_Hz": b.large_signal.f_Hz, "magnitude": b.large_signal.magnitude,
+                                "phase_deg": b.large_signal.phase_deg}
+    return {"frequency": freq, "files": files, "wall_time_s": wall}
+
+
+JOBS: dict[str, Callable[[Scene, Path], dict]] = {
+    "quasistatic": run_quasistatic, "transient": run_transient, "small_signal": run_small_signal,
+    "large_signal": run_large_signal, "blocking": run_blocking,
+}
 
 
 def run_scene(scene: Scene, out: Path) -> dict:

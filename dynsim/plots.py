@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 
 def _axes(ax=None):
     import matplotlib
@@ -77,4 +79,26 @@ def plot_timeseries(t_s, series: dict, ax=None, xlabel: str = "time [s]"):
         a.set_ylabel(name)
         a.grid(True, alpha=0.3)
     axes[-1].set_xlabel(xlabel)
+    return fig
+
+
+def plot_loops(sweep, ax=None):
+    """Hysteresis loops over the last period: stretch and charge against terminal voltage, per frequency."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
+    for st in sweep.states:
+        v = st.series["terminal_voltage_V"]
+        a1.plot(np.r_[v, v[:1]], np.r_[st.series["stretch"], st.series["stretch"][:1]], label=f"{st.f_Hz:.3g} Hz")
+        a2.plot(np.r_[v, v[:1]], np.r_[st.series["charge_C"], st.series["charge_C"][:1]])
+    a1.set_xlabel("terminal voltage [V]")
+    a1.set_ylabel("stretch [-]")
+    a2.set_xlabel("terminal voltage [V]")
+    a2.set_ylabel("charge [C]")
+    a1.legend(fontsize=7)
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
     return fig

@@ -135,7 +135,7 @@ class Membrane:
 class Analysis:
     """What to compute."""
 
-    kind: str = param("quasistatic", choices=("quasistatic", "transient"))
+    kind: str = param("quasistatic", choices=("quasistatic", "transient", "small_signal", "large_signal", "blocking"))
     voltage_max_V: float | None = param(None, unit="V", lo=0.0, lo_open=True, kind=float,
                                         doc="quasistatic: highest voltage plotted (default: to the lock or 10 x EMI)")
     points: int = param(2000, lo=20, hi=10**7, doc="quasistatic: curve points")
@@ -156,6 +156,19 @@ class Analysis:
                                          doc="accuracy target on segment voltages (default: rtol x peak drive)")
     atol_current_A: float | None = param(None, unit="A", lo=0.0, lo_open=True, kind=float,
                                          doc="accuracy target on the terminal current (default: rtol x current scale)")
+    f_start_Hz: float = param(1.0, unit="Hz", lo=0.0, lo_open=True, hi=1e9, doc="frequency analyses: lowest frequency")
+    f_stop_Hz: float = param(1e4, unit="Hz", lo=0.0, lo_open=True, hi=1e10, doc="frequency analyses: highest frequency")
+    frequency_points: int = param(200, lo=2, hi=100000, doc="small-signal grid points (log-spaced)")
+    large_signal_points: int = param(12, lo=1, hi=10000, doc="large-signal / blocking: frequencies integrated")
+    transfer_functions: list = param(factory=list, kind=list,
+                                     doc="small_signal: outputs (stretch, displacement_m, thickness_strain, "
+                                         "current_A, admittance_S, impedance_ohm, blocked_force_N)")
+    exact_line: bool = param(False, doc="small-signal, fixed stretch: the exact distributed-line admittance")
+    periodic_tol: float = param(1e-6, lo=1e-12, hi=1e-1, doc="periodic steady state: largest change per period "
+                                                               "relative to the swing")
+    max_periods: int = param(200, lo=2, hi=10**6, doc="periodic steady state: most periods integrated")
+    samples_per_period: int = param(128, lo=16, hi=10**6, doc="periodic steady state: samples per period")
+    harmonics: int = param(5, lo=1, hi=100, doc="large-signal: harmonics reported")
 
 
 @dataclass

@@ -32,19 +32,22 @@ class Simulation:
         el = s._electrical(t, lam, u)
         return el["v"][0] + el["r"][0] * el["I"][0]
 
-    def run(self, output_times: np.ndarray | None = None) -> TransientResult:
+    def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | None = None,
+            t_end: float | None = None) -> TransientResult:
         """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
 
         ``output_times`` [s] (default: ``analysis.output_points`` uniform samples) are where IDA returns the
-        solution, interpolated by IDA itself."""
+        solution, interpolated by IDA itself. ``y0`` starts from a given state (default: rest) and ``t_end``
+        [s] overrides ``analysis.t_end_s``."""
         a = self.scene.analysis
+        t_end = a.t_end_s if t_end is None else t_end
         if output_times is None:
-            output_times = np.linspace(0.0, a.t_end_s, a.output_points)
-        sol = integrate(self.system, a.t_end_s, self.tolerances, storage=self.plan.storage,
+            output_times = np.linspace(0.0, t_end, a.output_points)
+        sol = integrate(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
                         first_step=self.plan.first_step, voltage_of=self._terminal_voltage,
-                        output_times=output_times)
+                        output_times=output_times, y0=y0)
         return TransientResult(self.system, sol, self.plan)
 
 

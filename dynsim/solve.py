@@ -105,7 +105,7 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "dense",
               event_policy: dict[str, str] | None = None, pull_in_stretch: float | None = None,
               max_order: int = 5, max_step: float = 0.0, first_step: float = 0.0, voltage_of=None,
-              output_times: np.ndarray | None = None) -> Solution:
+              output_times: np.ndarray | None = None, y0: np.ndarray | None = None) -> Solution:
     """Integrate ``system`` from rest to ``t_end`` [s].
 
     Parameters
@@ -127,6 +127,9 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     output_times : array or None
         Times [s] at which the solution is returned, interpolated by IDA itself (its interpolant has the
         order of its steps). Segment edges and event times are added. Default: 1001 uniform samples.
+    y0 : array or None
+        Start state at t = 0 (default: the film at rest, uncharged). Its derivative is made consistent; the
+        electrode's remembered maximum stretch is kept as the system holds it.
     """
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
@@ -157,7 +160,11 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         eventsfn.direction = dirs
         options.update(eventsfn=eventsfn, num_events=len(names))
 
-    y, yp = system.initial_state()
+    if y0 is None:
+        y, yp = system.initial_state()
+    else:
+        y = np.array(y0, float)
+        yp = system.rhs(0.0, y) * mass
     ts, ys, yps, lmax = [0.0], [y.copy()], [yp.copy()], [system.lam_max]
     events: list[Event] = []
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)

@@ -287,25 +287,16 @@ class DeaSystem:
         v, a, r, I = el["v"], el["a"], el["r"], el["I"]
         dv_dlam = -v * el["dc"] / el["c"]
         vals = np.zeros(len(self.pat_rows))
+        mech = self.mech
         slot = self._slot
         L, W = self.iL, self.iW
 
-        # force balance F and its partials (MODEL.md section 4)
-        e, de = mech.maxwell_coefficient(lam), mech.maxwell_coefficient_slope(lam)
-        mean_v2 = float(np.mean(v * v))
-        dF_dlam = (0.0 if self.prescribed else mech.load_stiffness(lam)) + de * mean_v2 \
-            + e * 2.0 * float(np.mean(v * dv_dlam)) - mech.elastic_stiffness(lam)
-        dF_du = e * 2.0 * v * a / N
-        dF_dxi = np.zeros(self.K)
+        dF_dlam, dF_du, dF_dxi = self.force_partials(lam, xi, el)
         dq_dlam = np.zeros(self.K)
         dq_dxi = np.zeros(self.K)
         cdash = con.dashpot_factor(mech.mode)
         for k, (mu, J, eta) in enumerate(self.branches):
             lam_e = lam / xi[k]
-            stiff = con.nominal_stiffness(mech.mode, lam_e, mu, J)
-            s_e_k = con.nominal_stress(mech.mode, lam_e, mu, J)
-            dF_dlam -= stiff / xi[k] ** 2
-            dF_dxi[k] = stiff * lam / xi[k] ** 3 + s_e_k / xi[k] ** 2
             D = con.branch_driving(mech.mode, lam, xi[k], mu, J)
             I1e = mech.mode.I1(lam_e)
             dI1e = mech.mode.dI1(lam_e)
@@ -352,6 +343,24 @@ class DeaSystem:
         vals[self._ix_U_lo] = g[1:] * inv_C0
         vals[self._ix_U_up] = g[1:] * inv_C0
         return vals
+
+    def force_partials(self, lam: float, xi: list, el: dict):
+        """Partials of the net force F = s_load + s_e - s_el - sum s_k (MODEL.md section 4) [Pa]:
+        (dF/dlam, dF/du_j array, dF/dxi_k array)."""
+        mech, N = self.mech, self.N
+        v, a = el["v"], el["a"]
+        dv_dlam = -v * el["dc"] / el["c"]
+        e, de = mech.maxwell_coefficient(lam), mech.maxwell_coefficient_slope(lam)
+        dF_dlam = (0.0 if self.prescribed else mech.load_stiffness(lam)) + de * float(np.dot(v, v)) / N \
+            + e * 2.0 * float(np.dot(v, dv_dlam)) / N - mech.elastic_stiffness(lam)
+        dF_du = e * 2.0 * v * a / N
+        dF_dxi = np.zeros(self.K)
+        for k, (mu, J, _) in enumerate(self.branches):
+            lam_e = lam / xi[k]
+            stiff = con.nominal_stiffness(mech.mode, lam_e, mu, J)
+            dF_dlam -= stiff / xi[k] ** 2
+            dF_dxi[k] = stiff * lam / xi[k] ** 3 + con.nominal_stress(mech.mode, lam_e, mu, J) / xi[k] ** 2
+        return dF_dlam, dF_du, dF_dxi
 
     def jacobian_dense(self, t: float, y: np.ndarray) -> np.ndarray:
         """df/dy as a dense matrix (for tests and small systems)."""
