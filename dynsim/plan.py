@@ -136,6 +136,18 @@ def make_plan(scene: Scene) -> Plan:
         stable_end = np.argmax(~qs.stable) if not qs.stable.all() else len(qs.stretch)
         v_branch, lam_branch = qs.voltage_V[:max(stable_end, 2)], qs.stretch[:max(stable_end, 2)]
         lam_peak = float(np.interp(V_peak, v_branch, lam_branch))
-        swing = max(abs(lam_peak - qs.rest_stretch), 1e-4 * qs.rest_stretch)
-    decisions.append(Decision("stretch swing", f"{swing:.3g}", "relaxed equilibrium at the peak drive voltage"))
-    return Plan(N, lumped, inertia, a.ledger, storage, events, pull_in, swing, decisions)
+        relaxed = abs(lam_peak - qs.rest_stretch)
+        # unrelaxed branches stiffen the film: its instantaneous swing, with room for dynamic overshoot
+        from .mechanics import Mechanics
+        from . import constitutive as con
+
+        mech = Mechanics.from_scene(scene)
+        lam0 = qs.rest_stretch
+        k_inst = float(mech.elastic_stiffness(lam0) - mech.load_stiffness(lam0)) + sum(
+            float(con.nominal_stiffness(mech.mode, 1.0, b.shear_modulus_Pa, b.lock_Jm)) / lam0**2
+            for b in scene.elastomer.branches)
+        instantaneous = mech.maxwell_coefficient(lam0) * V_peak**2 / max(k_inst, 1e-30)
+        swing = max(min(relaxed, 3.0 * instantaneous), 1e-4 * lam0)
+    decisions.append(Decision("stretch swing", f"{swing:.3g}",
+                              "relaxed equilibrium at the peak drive voltage, at most 3 x the unrelaxed response"))
+    return Plan(N, lumped, inertia, a.ledger, storage, events, pull_in, swing, decisions=decisions)
