@@ -74,7 +74,7 @@ def main(argv=None):
         f"Median of {a.repeats} runs (the transient sweep once).", "",
         "| method | points | wall time [s] | time / small signal | max deviation from small signal |",
         "|---|---|---|---|---|",
-        f"| dynsim small signal (sparse LU per frequency) | {a.points} | {t_ss:.4f} | 1 | - |",
+        f"| dynsim small signal (N = {a.N}: {'stacked dense solves' if a.N + 3 <= 200 else 'one sparse LU per frequency'}) | {a.points} | {t_ss:.4f} | 1 | - |",
         f"| ngspice .ac, incl. netlist write + load + .op | {len(f_ng)} | {t_ng:.4f} | {t_ng / t_ss:.1f} | {dev_ng:.1e} |",
         f"| dynsim periodic steady state (15 V sine, tol 1e-5) | {a.transient_points} | {t_tr:.2f} | "
         f"{t_tr_full / t_ss:.0f} (per {a.points} points) | {dev_tr:.1e} |", "",

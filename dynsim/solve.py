@@ -165,7 +165,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     else:
         y = np.array(y0, float)
         yp = system.rhs(0.0, y) * mass
-    ts, ys, yps, lmax = [0.0], [y.copy()], [yp.copy()], [system.lam_max]
+    ts, ys, yps, lmax = [np.zeros(1)], [y[None, :].copy()], [yp[None, :].copy()], [np.array([system.lam_max])]
     events: list[Event] = []
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
     edges = [0.0, *system.breakpoints(t_end), t_end]
@@ -186,14 +186,14 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
             stats["steps"] = (stats["steps"] or 0) + steps
         else:
             seg, seg_events, nfev, njev = _segment_batch(solver, system, tspan, y, yp, voltage_of)
-        for t_, y_, yp_, lm in seg:
-            ts.append(t_)
-            ys.append(y_)
-            yps.append(yp_)
-            lmax.append(lm)
+        seg_t, seg_y, seg_yp, seg_lm = seg
+        ts.append(seg_t)
+        ys.append(seg_y)
+        yps.append(seg_yp)
+        lmax.append(seg_lm)
         stats["residual_evaluations"] += nfev
         stats["jacobian_evaluations"] += njev
-        t, y, yp = ts[-1], ys[-1], yps[-1]
+        t, y, yp = float(seg_t[-1]), seg_y[-1], seg_yp[-1]
         for k, t_ev, y_ev in seg_events:
             act = policy.get(names[k], "stop")
             v = voltage_of(t_ev, y_ev) if voltage_of else float("nan")
@@ -204,12 +204,14 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
             break
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["step_attempts"] = last_t[1]
-    ys_arr = np.array(ys)
+    ys_arr = np.concatenate(ys)
+    ts_arr = np.concatenate(ts)
     if not np.all(np.isfinite(ys_arr)):
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
-        raise SolverError("the solution became non-finite", ts[bad], {"stretch": float(ys_arr[bad - 1, system.iL] + system.lam0)},
+        raise SolverError("the solution became non-finite", float(ts_arr[bad]),
+                          {"stretch": float(ys_arr[max(bad - 1, 0), system.iL] + system.lam0)},
                           "the state left its physical domain; tighten rtol or check the events")
-    return Solution(np.array(ts), ys_arr, np.array(yps), np.array(lmax), events, stats, stopped)
+    return Solution(ts_arr, ys_arr, np.concatenate(yps), np.concatenate(lmax), events, stats, stopped)
 
 
 def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops: list[bool], voltage_of):
@@ -242,7 +244,9 @@ def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops
                 break
     if not out or out[-1][0] < t:
         out.append((t, y.copy(), res.yp.copy(), system.lam_max))
-    return out, events, nfev, njev, steps
+    seg = (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]),
+           np.array([o[3] for o in out]))
+    return seg, events, nfev, njev, steps
 
 
 def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of):
@@ -254,13 +258,13 @@ def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_
         res = solver.step(float(tspan[1]), method="normal", tstop=float(tspan[1]))
         if not res.success:
             raise _failure(system, res, float(res.t), res.y, voltage_of)
-        ts_, ys_, yps_ = [float(res.t)], [res.y], [res.yp]
+        ts_, ys_, yps_ = np.array([float(res.t)]), res.y[None, :], res.yp[None, :]
     else:
         res = solver.solve(tspan, y, yp)
         if not res.success:
             raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
         ts_, ys_, yps_ = res.t[1:], res.y[1:], res.yp[1:]
-    out = [(float(t), ys_[j], yps_[j], system.lam_max) for j, t in enumerate(ts_)]
+    out = (ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
     events = []
     if res.i_events is not None:
         for row, t_ev, y_ev in zip(res.i_events, res.t_events, res.y_events):
