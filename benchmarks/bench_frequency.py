@@ -12,7 +12,6 @@ of repeats; results appended to benchmarks/RESULTS.md.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -20,20 +19,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from common import timed  # noqa: E402
 from reference import reference_scene  # noqa: E402
 
-from dynsim.analysis.frequency import _system, large_signal, small_signal  # noqa: E402
+from dynsim.analysis.frequency import large_signal, small_signal  # noqa: E402
+from dynsim.plan import planned_system  # noqa: E402
 from dynsim.spice.export import small_signal_deck  # noqa: E402
 from dynsim.spice.ngspice import run_ngspice  # noqa: E402
-
-
-def med(fn, repeats):
-    ts, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), out
 
 
 def main(argv=None):
@@ -48,13 +40,13 @@ def main(argv=None):
         drive={"amplitude_V": 15.0}, analysis={"f_start_Hz": 10.0, "f_stop_Hz": 1e4, "frequency_points": a.points})
     f = np.geomspace(10.0, 1e4, a.points)
     names = ["stretch", "current_A"]
-    t_ss, ss = med(lambda: small_signal(scene, f, names), a.repeats)
+    t_ss, ss = timed(lambda: small_signal(scene, f, names), a.repeats)
 
     def ngspice_ac():
-        deck = small_signal_deck(_system(scene), 10.0, 1e4, int(round((a.points - 1) / 3)))
+        deck = small_signal_deck(planned_system(scene), 10.0, 1e4, int(round((a.points - 1) / 3)))
         return run_ngspice(deck).plot("AC")
 
-    t_ng, ac = med(ngspice_ac, a.repeats)
+    t_ng, ac = timed(ngspice_ac, a.repeats)
     f_ng = ac["frequency"].real
     ss_ng = small_signal(scene, f_ng, names)
     dev_ng = max(np.max(np.abs(ac["v(lam)"] / ss_ng["stretch"].data - 1)),

@@ -13,7 +13,6 @@ repeats on a shared, noisy machine; compare the ratios. Results go to benchmarks
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).parent))
+from common import timed  # noqa: E402
 from reference import reference_scene  # noqa: E402
 
 from dynsim.result import TransientResult  # noqa: E402
@@ -76,15 +76,6 @@ def errors(d, ref):
     amp = 0.5 * np.ptp(i_ref[GRID // 5:])  # AC amplitude after the switch-on transient
     e_i = np.max(np.abs(d["current_A"] - i_ref)[GRID // 5:]) / amp
     return float(e_lam), float(e_i)
-
-
-def timed(fn, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def sweep(N, repeats, quick, budget_s):

@@ -94,15 +94,12 @@ def _cmd_netlist(args) -> int:
     scene = _load(args)
     if scene is None:
         return 2
+    from .plan import planned_system
     from .spice.export import export_netlist, subckt_text
-    from .system import DeaSystem
 
     try:
         if args.subckt:
-            from .plan import make_plan
-
-            p = make_plan(scene)
-            text = subckt_text(DeaSystem(scene, p.segments, p.lumped, p.inertia, ledger=False))
+            text = subckt_text(planned_system(scene))
         else:
             text = export_netlist(scene)
     except DynsimError as exc:

@@ -151,3 +151,9 @@ def make_plan(scene: Scene) -> Plan:
     decisions.append(Decision("stretch swing", f"{swing:.3g}",
                               "relaxed equilibrium at the peak drive voltage, at most 3 x the unrelaxed response"))
     return Plan(N, lumped, inertia, a.ledger, storage, events, pull_in, swing, decisions=decisions)
+
+
+def planned_system(scene: Scene, ledger: bool = False) -> DeaSystem:
+    """The DAE of ``scene`` at the fidelity its plan chooses (segments, electrode model, inertia)."""
+    p = make_plan(scene)
+    return DeaSystem(scene, p.segments, p.lumped, p.inertia, ledger=ledger)

@@ -79,7 +79,6 @@ class TransientResult:
             raise KeyError(f"unknown outputs {unknown}; available: {self.available()}")
         out = {n: np.empty(len(t)) for n in names}
         saved = sysm.lam_max
-        mV = mech.mode.multiplicity * mech.volume
         try:
             for j in range(len(t)):
                 sysm.lam_max = lam_max[j]

@@ -193,7 +193,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         lmax.append(seg_lm)
         stats["residual_evaluations"] += nfev
         stats["jacobian_evaluations"] += njev
-        t, y, yp = float(seg_t[-1]), seg_y[-1], seg_yp[-1]
+        y, yp = seg_y[-1], seg_yp[-1]
         for k, t_ev, y_ev in seg_events:
             act = policy.get(names[k], "stop")
             v = voltage_of(t_ev, y_ev) if voltage_of else float("nan")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dynsim.blocks.drive import SourcePort, Waveform
-from dynsim.scene import Drive, Scene
+from dynsim.scene import Scene
 
 
 def wave(**kw):

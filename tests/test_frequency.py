@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from dynsim.analysis.blocking import LINE_3DB_wRC, blocking_force
-from dynsim.analysis.frequency import _system, large_signal, small_signal
+from dynsim.analysis.frequency import large_signal, small_signal
+from dynsim.plan import planned_system as _system
 from dynsim.mechanics import EPS0, Mechanics
 from dynsim.scene import Scene
 from dynsim.spice.export import small_signal_deck
@@ -40,6 +41,8 @@ def test_small_and_large_signal_agree_at_small_amplitude():
     for st in ls.states:
         assert st.periods >= 2
         assert st.thd("stretch") < 0.02  # 1 % amplitude: nearly linear
+        if st.converged:  # a periodic orbit: the mean no longer drifts
+            assert abs(st.mean_drift_per_period["stretch"]) < 1e-4 * np.ptp(st.series["stretch"])
 
 
 def test_small_signal_agrees_with_ngspice_ac_on_the_exported_deck():
@@ -108,7 +111,7 @@ def test_blocking_force_dc_is_eps_E2_times_area_and_bandwidth_follows_the_line()
     b = blocking_force(sc)
     E = 500.0 / 40e-6
     eps = 3.0 * EPS0
-    W0, n, H, L0 = 0.01, 4, 40e-6, 0.02
+    W0, n, H, _L0 = 0.01, 4, 40e-6, 0.02
     # in-plane force on the face W0 n H: the blocking stress eps E**2 times that area (seed Eq. 3)
     assert b.blocking_force_dc_N == pytest.approx(eps * E**2 * W0 * n * H, rel=1e-12)
     # the Maxwell pressure eps E**2 on the electroded area L0 W0, per layer, is the same stress on another face

@@ -5,7 +5,6 @@ import math
 import pickle
 import subprocess
 import sys
-import textwrap
 
 import pytest
 

@@ -9,8 +9,7 @@ import pytest
 from dynsim import SpiceError, builtin
 from dynsim.analysis.crosscheck import crosscheck
 from dynsim.linearize import linearize
-from dynsim.plan import make_plan
-from dynsim.scene import Scene
+from dynsim.plan import planned_system
 from dynsim.simulation import Simulation
 from dynsim.spice.export import export_netlist, small_signal_deck, subckt_name, subckt_text
 from dynsim.spice.ngspice import run_ngspice
@@ -82,8 +81,7 @@ Rfar far 0 1e15
 def test_subckt_in_a_user_circuit_matches_dynsim_driven_the_same_way():
     scene = builtin.load("vhb_step").replace(analysis={"t_end_s": 0.03, "segments": 6},
                                              drive={"series_resistance_ohm": 2e4})
-    p = make_plan(scene)
-    system = DeaSystem(scene, p.segments, p.lumped, p.inertia, ledger=False)
+    system = planned_system(scene)
     # a user's circuit: their own source, an RC filter, then the actuator behind 20 kOhm, with an ammeter
     deck = f"""user circuit with the dynsim actuator
 {subckt_text(system)}

@@ -19,7 +19,8 @@ from scipy.optimize import brentq
 from ..errors import SceneError
 from ..frequency_response import FrequencyResponse
 from ..scene import Scene
-from .frequency import LargeSignalSweep, dc_bias, frequency_grid, large_signal, small_signal, _system
+from ..plan import planned_system
+from .frequency import LargeSignalSweep, dc_bias, frequency_grid, large_signal, small_signal
 
 
 def _line_3db() -> float:
@@ -69,7 +70,7 @@ def blocking_force(scene: Scene, f_Hz: np.ndarray | None = None, large: bool = T
                                                "(it moves at 2f)")
     f_Hz = frequency_grid(sc) if f_Hz is None else np.asarray(f_Hz, float)
     ss = small_signal(sc, f_Hz, ["blocked_force_N"])["blocked_force_N"]
-    system = _system(sc)
+    system = planned_system(sc)
     mech, lam = system.mech, system.lam0
     e = mech.maxwell_coefficient(lam)
     F_dc = mech.face_area * e * bias**2

@@ -23,6 +23,7 @@ from ..frequency_response import FrequencyResponse
 from ..linearize import TRANSFER_UNITS, linearize, operating_point
 from ..scene import Scene
 from ..simulation import Simulation
+from ..plan import planned_system
 from ..system import DeaSystem
 
 DEFAULT_TRANSFER = ["stretch", "displacement_m", "thickness_strain", "current_A", "admittance_S", "impedance_ohm"]
@@ -41,13 +42,6 @@ def frequency_grid(scene: Scene, points: int | None = None) -> np.ndarray:
     return np.geomspace(a.f_start_Hz, a.f_stop_Hz, points or a.frequency_points)
 
 
-def _system(scene: Scene) -> DeaSystem:
-    from ..plan import make_plan
-
-    p = make_plan(scene)
-    return DeaSystem(scene, p.segments, p.lumped, p.inertia, ledger=False)
-
-
 def small_signal(scene: Scene, f_Hz: np.ndarray | None = None, names: list[str] | None = None,
                  exact_line: bool | None = None) -> dict[str, FrequencyResponse]:
     """Small-signal transfer functions per volt of source voltage about the DC operating point.
@@ -64,7 +58,7 @@ def small_signal(scene: Scene, f_Hz: np.ndarray | None = None, names: list[str] 
         the ladder (default: ``analysis.exact_line``).
     """
     f_Hz = frequency_grid(scene) if f_Hz is None else np.asarray(f_Hz, float)
-    system = _system(scene)
+    system = planned_system(scene)
     names = list(names or scene.analysis.transfer_functions or DEFAULT_TRANSFER)
     if system.prescribed and "blocked_force_N" not in names and scene.analysis.kind == "blocking":
         names.append("blocked_force_N")
@@ -164,8 +158,7 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
         y = y.copy()
         y[np.nonzero(keep)[0]] += (-1j * A * x).real
     iL, sU = system.iL, system.sU
-    prev_mean = None
-    drift = {}
+    means: list[float] = []
     change = math.inf
     for k in range(1, a.max_periods + 1):
         r = sim.run(output_times=times, y0=y, t_end=T)
@@ -175,6 +168,7 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
         swing_u = max(np.ptp(Y[:, sU]), 1e-12 * max(abs(bias), 1.0))
         change = max(abs(y_end[iL] - y[iL]) / swing_l, float(np.max(np.abs(y_end[sU] - y[sU]))) / swing_u)
         y = y_end
+        means.append(float(np.mean(Y[:-1, iL])) + system.lam0)
         if r.solution.stopped_early:
             raise SceneError("drive.amplitude_V", A, "an amplitude the film survives: "
                              f"{r.events[-1].name} at {f_Hz:g} Hz")
@@ -184,6 +178,8 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     series["terminal_voltage_V"] = r["terminal_voltage_V"][:-1]
     series["charge_C"] = r["charge_C"][:-1]
     harmonics = {nm: _dft(series[nm], a.harmonics) for nm in series}
+    # drift of the mean stretch over the last period (0 at a true periodic steady state)
+    drift = {"stretch": means[-1] - means[-2] if len(means) > 1 else float("nan")}
     return PeriodicSteadyState(f_Hz, k, change < a.periodic_tol, change,
                                f"max over stretch and charges of |y(T) - y(0)| / swing < {a.periodic_tol:g}",
                                r["time_s"][:-1], series, harmonics, drift)
@@ -206,7 +202,8 @@ class LargeSignalSweep:
         for s in self.states:
             X = s.harmonics[name]
             rows.append({"f_Hz": s.f_Hz, "periods": s.periods, "converged": s.converged, "last_change": s.last_change,
-                         "mean": float(X[0].real), "thd": s.thd(name),
+                         "mean": float(X[0].real), "mean_stretch_drift_per_period": s.mean_drift_per_period["stretch"],
+                         "thd": s.thd(name),
                          "harmonic_magnitudes": [float(abs(v)) for v in X[1:]],
                          "harmonic_phases_deg": [float(np.degrees(np.angle(v))) for v in X[1:]]})
         return rows

@@ -29,7 +29,6 @@ A block SPICE cannot express raises :class:`~dynsim.errors.SpiceError` naming it
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 from PySpice.Spice.Netlist import Circuit, SubCircuit
@@ -222,10 +221,9 @@ def is_exportable(scene: Scene) -> bool:
 
 def export_netlist(scene: Scene, settings: SpiceSettings | None = None) -> str:
     """The complete deck of ``scene`` (its plan decides N and the blocks, as for a dynsim run)."""
-    from ..plan import make_plan
+    from ..plan import planned_system
 
-    plan = make_plan(scene)
-    system = DeaSystem(scene, plan.segments, plan.lumped, plan.inertia, ledger=False)
+    system = planned_system(scene)
     header = ("* Exported by dynsim from scene '{}': {} segments, inertia {}, {} viscous branches.\n"
               "* Pins of the subckt: tab ret lam force (see docs/spice.md).\n").format(
         scene.name, system.N, "on" if system.inertia else "off", system.K)
