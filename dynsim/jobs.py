@@ -49,6 +49,12 @@ def run_transient(scene: Scene, out: Path) -> dict:
         names.insert(0, "time_s")
     data = {n: result[n] for n in names}
     report.write_csv(out / "timeseries.csv", data)
+    files = ["timeseries.csv"]
+    if sim.system.N <= 256:
+        vseg = result.segment_voltages_V()
+        report.write_csv(out / "segment_voltages.csv",
+                         {"time_s": result["time_s"], **{f"segment_{j + 1}_V": vseg[:, j] for j in range(vseg.shape[1])}})
+        files.append("segment_voltages.csv")
     extremes = {n: {"final": float(v[-1]), "min": float(v.min()), "max": float(v.max())}
                 for n, v in data.items() if n != "time_s"}
     summary = {
@@ -59,7 +65,7 @@ def run_transient(scene: Scene, out: Path) -> dict:
         "solver": {**result.stats, "storage": sim.plan.storage, "rtol": sim.tolerances.rtol,
                    "states": sim.system.n, "segments_N": sim.system.N},
         "plan": [d.__dict__ for d in sim.plan.decisions],
-        "files": ["timeseries.csv"],
+        "files": files,
     }
     if sim.system.ledger:
         summary["energy"] = result.ledger()

@@ -68,6 +68,13 @@ class TransientResult:
             self._cache.update(self._evaluate(self.solution.t, self.solution.y, self.solution.lam_max, [name]))
         return self._cache[name]
 
+    def segment_voltages_V(self) -> np.ndarray:
+        """Voltage of every electrode segment at every output time, shape (times, N) [V]; column 0 is at
+        the tab. ``v_j = u_j c(lam0) / c(lam)`` (docs/model.md G)."""
+        sysm = self.system
+        lam = self.solution.y[:, sysm.iL] + sysm.lam0
+        return self.solution.y[:, sysm.sU] * (sysm.c0 / sysm.mech.mode.cap(lam))[:, None]
+
     def available(self) -> list[str]:
         return [*OUTPUTS, *(f"viscous_stretch_{k}" for k in range(self.system.K))]
 

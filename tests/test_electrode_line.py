@@ -97,6 +97,10 @@ def test_transient_clamped_sine_matches_ladder_admittance():
     # the source is V sin(w t) = Im(V e^{jwt}): phasor -jV
     expected = Y[0] * (-1j * V)
     assert abs(I1 - expected) / abs(expected) < 2e-4
+    # along the line the voltage lags and shrinks away from the tab (an RC line charging from one end)
+    vseg = r.segment_voltages_V()[last]
+    amp = np.ptp(vseg, axis=0)
+    assert vseg.shape[1] == 8 and np.all(np.diff(amp) < 0)
 
 
 def prescribed(stretches, times, memory=True, D=3.0, t=1.8):
