@@ -151,7 +151,8 @@ def _cmd_run(args) -> int:
         print(f"  energy ledger relative residual: {summary['energy']['relative_residual']:.2e}")
     if "solver" in summary:
         sv = summary["solver"]
-        print(f"  solver: {sv['steps']} steps, {sv['residual_evaluations']} residuals, "
+        steps = f"{sv['steps']} steps" if sv.get("steps") is not None else f"{sv['step_attempts']} step attempts"
+        print(f"  solver: {steps}, {sv['residual_evaluations']} residuals, "
               f"{sv['jacobian_evaluations']} Jacobians, {sv['wall_time_s']:.3f} s")
     return 0
 
