@@ -220,16 +220,17 @@ def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops
     root of an event whose policy is 'stop'."""
     a, b = tspan[0], tspan[-1]
     solver.init_step(a, y, yp)
-    out, events, seen, t, steps, j = [], [], 0, a, 0, 1
+    out, events, seen, t, steps, j = [], [], 0, a, 0, 1  # steps: accepted internal steps
     nfev = njev = 0
     while t < b:
         lam_max_before = system.lam_max
         res = solver.step(b, method="onestep", tstop=b)
         if not res.success:
             raise _failure(system, res, float(res.t) if np.ndim(res.t) == 0 else t, y, voltage_of)
+        # after an interpolated output IDA's one-step mode first returns the current internal time again
+        steps += float(res.t) > t
         t, y = float(res.t), res.y
         nfev, njev = res.nfev, res.njev
-        steps += 1
         # outputs inside this step: IDA's own interpolation (the solver may look back within its last step)
         while j < len(tspan) - 1 and tspan[j] <= t:
             o = solver.step(float(tspan[j]), method="normal", tstop=b)
