@@ -191,3 +191,23 @@ def test_runaway_without_events_stays_finite_or_raises():
     assert r["stretch"][-1] > 5.0  # it really ran away
     for name in ("stretch", "current_A", "maxwell_stress_Pa"):
         assert np.all(np.isfinite(r[name]))
+
+
+@pytest.mark.parametrize("policy", ["stop", "flag"])
+def test_gent_lock_event_stops_or_flags_as_the_scene_says(policy):
+    from dynsim.kinematics import MODES, gent_lock_stretch
+
+    Jm = 10.0
+    lock = gent_lock_stretch(Jm, MODES["equibiaxial"])
+    sc = scene(elastomer={"lock_Jm": Jm}, drive={"waveform": "dc", "amplitude_V": 0.0},
+               load={"kind": "prescribed", "times_s": [0.0, 1.0], "stretches": [1.0, 1.0 + 0.995 * (lock - 1.0)]},
+               events={"gent_lock": policy}, analysis={"t_end_s": 1.0, "ledger": False})
+    r = Simulation(sc).run()
+    (ev,) = [e for e in r.events if e.name == "gent_lock"]
+    # fires where 1 % of the lock is left: I1 - 3 = 0.99 Jm
+    assert MODES["equibiaxial"].I1(ev.stretch) - 3 == pytest.approx(0.99 * Jm, rel=1e-6)
+    assert ev.action == policy
+    if policy == "stop":
+        assert r.solution.stopped_early and r.t[-1] == pytest.approx(ev.time_s)
+    else:
+        assert not r.solution.stopped_early and r.t[-1] == pytest.approx(1.0)
