@@ -147,3 +147,24 @@ def test_crosscheck_cli_summary(tmp_path):
     assert s["max_rel_dev_stretch"] < 1e-3 and s["max_rel_dev_current"] < 1e-2
     assert s["ngspice_wall_time_s"] > 0 and s["dynsim_wall_time_s"] > 0 and "reltol" in s["ngspice_settings"]
     assert (tmp_path / "crosscheck.png").exists()
+
+
+def test_ngspice_errors_are_surfaced():
+    with pytest.raises(SpiceError, match="(?i)error|unknown|aborted|singular"):
+        run_ngspice("broken deck\nV1 a 0 DC 1\nQbogus a b c nomodel\n.tran 1u 1m\n.end\n")
+
+
+def test_ngspice_result_has_dynsim_output_names():
+    from dynsim.spice.export import transient_deck
+    from dynsim.spice.ngspice import SpiceResult
+
+    sc = builtin.load("vhb_pull_in").replace(analysis={"t_end_s": 2e-4})
+    s = planned_system(sc)
+    res = SpiceResult(run_ngspice(transient_deck(s)).plot("Transient"), s.N, True)
+    r = Simulation(sc).run()
+    for name in res.available():
+        assert name in r.available() or name == "time_s"
+        assert np.all(np.isfinite(res[name]))
+    # the source and tab voltages are related through the series resistance by the current
+    R_s = sc.drive.series_resistance_ohm
+    assert np.allclose(res["source_voltage_V"] - res["terminal_voltage_V"], R_s * res["current_A"], rtol=1e-6, atol=1e-6)

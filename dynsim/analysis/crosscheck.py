@@ -17,7 +17,7 @@ from ..errors import SpiceError
 from ..scene import Scene
 from ..simulation import Simulation
 from ..spice.export import SpiceSettings, transient_deck
-from ..spice.ngspice import run_ngspice
+from ..spice.ngspice import SpiceResult, run_ngspice
 
 
 @dataclass
@@ -58,8 +58,9 @@ def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: f
     t_stop = float(sim.run().t[-1])
     deck = transient_deck(sim.system, t_end=t_stop, settings=settings)
     ng = run_ngspice(deck, timeout_s=timeout_s)
-    tran = ng.plot("Transient")
-    t_ng = tran["time"]
+    tran = SpiceResult(ng.plot("Transient"), sim.system.N, scene.drive.series_resistance_ohm > 0,
+                       sim.system.prescribed)
+    t_ng = tran["time_s"]
     t0 = time.perf_counter()
     res = sim.run(output_times=t_ng)
     dyn_wall = time.perf_counter() - t0
@@ -67,7 +68,7 @@ def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: f
     # compare where both have the solution: up to a stopping event of dynsim
     keep = t_ng <= t_d[-1] * (1 + 1e-12)
     t = t_ng[keep]
-    lam_ng, i_ng = tran["v(lam)"][keep], -tran["i(vsrc)"][keep]
+    lam_ng, i_ng = tran["stretch"][keep], tran["current_A"][keep]
     lam_d = np.interp(t, t_d, res["stretch"])
     i_d = np.interp(t, t_d, res["current_A"])
     swing = max(np.ptp(lam_d), 1e-12)

@@ -65,3 +65,29 @@ def run_ngspice(deck: str, timeout_s: float = 600.0, keep_dir: Path | None = Non
     if any(len(next(iter(pl.data.values()))) == 0 for pl in plots):
         raise SpiceError("ngspice wrote an empty plot: " + ("; ".join(bad) or "no message"))
     return NgspiceRun(plots, wall, log)
+
+
+class SpiceResult:
+    """An ngspice transient in dynsim's named-output shape: ``result["stretch"]``, ``result["current_A"]``, ...
+
+    Names follow :data:`dynsim.result.OUTPUTS` for the quantities a deck exported by dynsim carries."""
+
+    def __init__(self, plot: RawPlot, segments: int, has_series_resistor: bool, prescribed: bool = False):
+        self.plot = plot
+        self._map = {
+            "time_s": ("time", 1.0), "stretch": ("v(lam)", 1.0), "current_A": ("i(vsrc)", -1.0),
+            "terminal_voltage_V": ("v(tab)", 1.0),
+            "source_voltage_V": ("v(src)" if has_series_resistor else "v(tab)", 1.0),
+            "far_end_voltage_V": (f"v(xdea.v{segments})", 1.0),
+        }
+        if prescribed:
+            self._map["reaction_force_N"] = ("v(xdea.react)", 1.0)
+
+    def available(self) -> list[str]:
+        return list(self._map)
+
+    def __getitem__(self, name: str):
+        if name not in self._map:
+            raise KeyError(f"ngspice result has no output {name!r}; available: {self.available()}")
+        vec, sign = self._map[name]
+        return sign * self.plot[vec]
