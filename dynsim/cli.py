@@ -90,21 +90,31 @@ def _load(args):
         return None
 
 
-def _cmd_netlist(args) -> int:
+def _guarded(args, action, failure: str):
+    """Load the scene and run ``action(scene)``: exit 2 on a bad scene (nothing written), 1 on a failed run."""
     scene = _load(args)
     if scene is None:
-        return 2
+        return 2, None, None
+    try:
+        return 0, scene, action(scene)
+    except SceneError as exc:
+        print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
+        return 2, scene, None
+    except DynsimError as exc:
+        print(f"dynsim: {failure}: {exc}", file=sys.stderr)
+        return 1, scene, None
+
+
+def _cmd_netlist(args) -> int:
     from .plan import planned_system
     from .spice.export import export_netlist, subckt_text
 
-    try:
-        if args.subckt:
-            text = subckt_text(planned_system(scene))
-        else:
-            text = export_netlist(scene)
-    except DynsimError as exc:
-        print(f"dynsim: cannot export {args.scene}: {exc}", file=sys.stderr)
-        return 1
+    def export(scene):
+        return subckt_text(planned_system(scene)) if args.subckt else export_netlist(scene)
+
+    status, _, text = _guarded(args, export, f"cannot export {args.scene}")
+    if status:
+        return status
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(text if text.endswith("\n") else text + "\n")
     print(f"dynsim: wrote {args.output}")
@@ -112,16 +122,12 @@ def _cmd_netlist(args) -> int:
 
 
 def _cmd_crosscheck(args) -> int:
-    scene = _load(args)
-    if scene is None:
-        return 2
     from .jobs import run_crosscheck
 
-    try:
-        s = run_crosscheck(scene, args.out)["crosscheck"]
-    except DynsimError as exc:
-        print(f"dynsim: crosscheck failed: {exc}", file=sys.stderr)
-        return 1
+    status, scene, summary = _guarded(args, lambda sc: run_crosscheck(sc, args.out), "crosscheck failed")
+    if status:
+        return status
+    s = summary["crosscheck"]
     print(f"dynsim: {scene.name} crosscheck -> {args.out}/summary.json")
     print(f"  max deviation: stretch {s['max_rel_dev_stretch']:.2e} of its swing, current "
           f"{s['max_rel_dev_current']:.2e} of its peak; wall time dynsim {s['dynsim_wall_time_s']:.3f} s, "
@@ -130,19 +136,11 @@ def _cmd_crosscheck(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    scene = _load(args)
-    if scene is None:
-        return 2
     from .jobs import run_scene
 
-    try:
-        summary = run_scene(scene, args.out)
-    except SceneError as exc:
-        print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
-        return 2
-    except DynsimError as exc:
-        print(f"dynsim: run failed: {exc}", file=sys.stderr)
-        return 1
+    status, scene, summary = _guarded(args, lambda sc: run_scene(sc, args.out), "run failed")
+    if status:
+        return status
     print(f"dynsim: {scene.name} ({scene.analysis.kind}) -> {args.out}/summary.json")
     for key in ("emi", "snap", "events"):
         if key in summary:

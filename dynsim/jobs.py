@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 from typing import Callable
@@ -184,8 +185,14 @@ JOBS: dict[str, Callable[[Scene, Path], dict]] = {
 def run_scene(scene: Scene, out: Path) -> dict:
     """Run ``scene`` and write ``summary.json`` plus the job's data and plots into ``out``."""
     job = JOBS[scene.analysis.kind]
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    results = job(scene, out)
+    try:
+        results = job(scene, out)
+    except Exception:
+        if created:  # a failed run leaves nothing behind
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     summary = {"scene": scene.name, "analysis": scene.analysis.kind, **results, "parameters": scene.to_dict()}
     report.write_summary(out / "summary.json", summary)
     return summary

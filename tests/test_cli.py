@@ -81,3 +81,15 @@ def test_run_pull_in_reports_event(tmp_path):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["stopped_early"] and s["events"][0]["name"] == "pull_in"
     assert s["events"][0]["time_s"] < 1e-3 and s["events"][0]["stretch"] > 1.0
+
+
+def test_bias_beyond_instability_is_a_scene_error_and_writes_nothing(tmp_path):
+    from dynsim import builtin as b
+
+    text = b.path("vhb_small_signal").read_text().replace("bias_V = 2000.0", "bias_V = 60000.0")
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text(text)
+    out = tmp_path / "out"
+    p = run("run", str(scene_file), "--out", str(out))
+    assert p.returncode == 2 and "drive.bias_V" in p.stderr and "instability" in p.stderr
+    assert not out.exists()
