@@ -169,6 +169,7 @@ class Analysis:
     max_periods: int = param(200, lo=2, hi=10**6, doc="periodic steady state: most periods integrated")
     samples_per_period: int = param(128, lo=16, hi=10**6, doc="periodic steady state: samples per period")
     harmonics: int = param(5, lo=1, hi=100, doc="large-signal: harmonics reported")
+    pss_extrapolation: bool = param(True, doc="periodic steady state: extrapolate the period map every 6 periods")
 
 
 @dataclass

@@ -143,22 +143,31 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     """Integrate ``bias + A sin(2 pi f t)`` period by period to its periodic steady state (module docstring)."""
     a = scene.analysis
     sc = scene.replace(drive={"waveform": "sine", "frequency_Hz": f_Hz}, analysis={"ledger": False})
+    bias, A = sc.drive.bias_V, sc.drive.amplitude_V
+    # the linear periodic solution: the start, and the stretch swing that the tolerance must resolve (far
+    # above a resonance it is orders of magnitude below the quasi-static estimate of the plan)
+    lin_sys = planned_system(sc)
+    y_op = operating_point(lin_sys, bias)
+    x = linearize(lin_sys, 0.0, y_op).solve(2 * np.pi * f_Hz)  # per unit phasor; A sin = Re(-jA e^{jwt})
+    if a.atol_stretch is None:
+        swing = 2 * A * abs(x[lin_sys.iL])
+        sc = sc.replace(analysis={"atol_stretch": max(0.1 * a.rtol * swing, 1e-300)})
     sim = Simulation(sc)
     system = sim.system
     T = 1.0 / f_Hz
     n = a.samples_per_period
     times = np.linspace(0.0, T, n + 1)
-    bias, A = sc.drive.bias_V, sc.drive.amplitude_V
     y = operating_point(system, bias)
     if start == "linear":
-        lm = linearize(system, 0.0, y)
-        x = lm.solve(2 * np.pi * f_Hz)  # state per unit source phasor; the source A sin = Re(-jA e^{jwt})
         keep = np.ones(system.n, bool)
         keep[system.sQ] = False
         y = y.copy()
         y[np.nonzero(keep)[0]] += (-1j * A * x).real
     iL, sU = system.iL, system.sU
     means: list[float] = []
+    history: list[np.ndarray] = [y.copy()]
+    extrapolations = 0
+    use_mpe, change_before_jump, y_before_jump = a.pss_extrapolation, None, y
     change = math.inf
     for k in range(1, a.max_periods + 1):
         r = sim.run(output_times=times, y0=y, t_end=T)
@@ -169,6 +178,23 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
         change = max(abs(y_end[iL] - y[iL]) / swing_l, float(np.max(np.abs(y_end[sU] - y[sU]))) / swing_u)
         y = y_end
         means.append(float(np.mean(Y[:-1, iL])) + system.lam0)
+        history.append(y.copy())
+        if change_before_jump is not None:
+            if change >= change_before_jump:
+                # the jump did not help here: back to the last plain iterate, plain iteration from now on
+                use_mpe = False
+                y = y_before_jump
+                history = [y.copy()]
+            change_before_jump = None
+        if use_mpe and change >= a.periodic_tol and len(history) == _MPE_ORDER + 2:
+            # slowly decaying modes (a lightly damped resonance) make the period map converge linearly:
+            # minimal polynomial extrapolation of the period-end states jumps towards its fixed point
+            scale = np.maximum(np.ptp(Y, axis=0), 1e-300)
+            y_before_jump = y
+            y = _mpe(history, scale)
+            history = [y.copy()]
+            extrapolations += 1
+            change_before_jump = change
         if r.solution.stopped_early:
             raise SceneError("drive.amplitude_V", A, "an amplitude the film survives: "
                              f"{r.events[-1].name} at {f_Hz:g} Hz")
@@ -180,9 +206,28 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     harmonics = {nm: _dft(series[nm], a.harmonics) for nm in series}
     # drift of the mean stretch over the last period (0 at a true periodic steady state)
     drift = {"stretch": means[-1] - means[-2] if len(means) > 1 else float("nan")}
-    return PeriodicSteadyState(f_Hz, k, change < a.periodic_tol, change,
-                               f"max over stretch and charges of |y(T) - y(0)| / swing < {a.periodic_tol:g}",
+    criterion = f"max over stretch and charges of |y(T) - y(0)| / swing < {a.periodic_tol:g}"
+    if extrapolations:
+        criterion += f" (after {extrapolations} extrapolations of the period map)"
+    return PeriodicSteadyState(f_Hz, k, change < a.periodic_tol, change, criterion,
                                r["time_s"][:-1], series, harmonics, drift)
+
+
+_MPE_ORDER = 4
+
+
+def _mpe(xs: list[np.ndarray], scale: np.ndarray) -> np.ndarray:
+    """Minimal polynomial extrapolation (Cabay & Jackson) of iterates x_0..x_{m+1}: the combination
+    sum g_i x_i, sum g_i = 1, whose differences cancel in least squares. Components are scaled by their
+    swing so that charges in volts and stretches weigh alike."""
+    X = np.array(xs) / scale
+    U = np.diff(X, axis=0).T  # n x (m+1)
+    c, *_ = np.linalg.lstsq(U[:, :-1], -U[:, -1], rcond=None)
+    g = np.append(c, 1.0)
+    if not np.isfinite(g).all() or abs(g.sum()) < 1e-12:
+        return xs[-1]
+    g = g / g.sum()
+    return (g @ X[:-1]) * scale
 
 
 @dataclass
