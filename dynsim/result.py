@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import constitutive as con
 from .solve import Solution
 from .system import LEDGER, DeaSystem
 
@@ -89,14 +88,13 @@ class TransientResult:
         try:
             for j in range(len(t)):
                 sysm.lam_max = lam_max[j]
-                y = Y[j]
-                lam, w, xi, u = sysm._unpack(y)
-                el = sysm._electrical(t[j], lam, u)
-                s_load, s_e, s_el, s_k, mv2 = sysm._stresses(lam, xi, el["v"])
+                ctx = sysm.context(t[j], Y[j])
+                lam, w, xi, u, el = ctx.lam, ctx.w, ctx.xi, ctx.u, ctx.el
+                s_load, s_e, s_el, s_k = ctx.stresses
+                mv2 = ctx.mean_v2
                 v, I, r = el["v"], el["I"], el["r"]
                 C_seg = sysm.C0 * sysm.c0 / el["c"]
-                F = s_load + s_e - s_el - sum(s_k)
-                rate = sysm._stretch_rate(t[j], lam, w, xi, F)
+                rate = sysm.membrane.stretch_rate(t[j], ctx)
                 vals = {
                     "time_s": t[j], "stretch": lam, "stretch_rate_per_s": rate if rate is not None else np.nan,
                     "thickness_stretch": mech.mode.thickness_stretch(lam),
@@ -110,8 +108,8 @@ class TransientResult:
                     "maxwell_stress_Pa": s_e, "elastic_stress_Pa": s_el, "viscous_stress_Pa": sum(s_k),
                     "load_stress_Pa": s_load,
                     "reaction_force_N": (s_el + sum(s_k) - s_e) * mech.face_area if sysm.prescribed else 0.0,
-                    "electrostatic_energy_J": float(np.sum(0.5 * sysm.C0 * u * v)),
-                    "elastic_energy_J": self._elastic_energy(lam, xi),
+                    "electrostatic_energy_J": sysm.electrode.electrostatic_energy(u, v),
+                    "elastic_energy_J": sysm.membrane.elastic_energy(lam, xi),
                     "kinetic_energy_J": mech.kinetic_energy(w) if w is not None else 0.0,
                 }
                 for k in range(sysm.K):
@@ -124,13 +122,6 @@ class TransientResult:
             out["stretch_rate_per_s"] = self.solution.yp[:, sysm.iL]  # algebraic stretch: IDA's y'
 
         return out
-
-    def _elastic_energy(self, lam, xi) -> float:
-        sysm, mech = self.system, self.system.mech
-        U = float(mech.elastic_energy(lam))
-        for k, (mu, J, _) in enumerate(sysm.branches):
-            U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
-        return U
 
     # -- energy ledger (MODEL.md section 9) ---------------------------------------------------------------
     def ledger(self) -> dict:

@@ -128,7 +128,12 @@ def _ramp01(x: float) -> float:
 
 @dataclass
 class SourcePort:
-    """The Thevenin port ``i0(t, v1, r1)`` of the module docstring, with its partial derivatives."""
+    """The Thevenin port ``i0(t, v1, r1)`` of the module docstring, with its partial derivatives.
+
+    A block without states: it offers the current into the first electrode segment and its energy terms.
+    A switching converter replaces it with a block that has states and rows of its own."""
+
+    name = "drive"
 
     waveform: Waveform
     R_s: float
@@ -146,3 +151,15 @@ class SourcePort:
         i0 = i_lin / root
         g = 1.0 / root**3  # d i0 / d i_lin
         return i0, g * di_dv, g * di_dr
+
+
+    def breakpoints(self, t_end: float) -> list[float]:
+        return self.waveform.breakpoints(t_end)
+
+    def powers(self, t: float, ctx) -> dict:
+        """Source power and the dissipation between source and tab [W] (MODEL.md section 9)."""
+        el = ctx.el
+        vs = self.waveform(t)
+        i0 = el["I"][0]
+        v_tab = el["v"][0] + el["r"][0] * i0
+        return {"E_source": vs * i0, "D_source": (vs - v_tab) * i0}

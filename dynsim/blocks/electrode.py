@@ -104,3 +104,102 @@ class LineGeometry:
         shape = self.mode.resistance_shape(lam)
         dshape = 0.0 if self.mode.multiplicity == 2 else 1.0
         return k * R_sq * shape, k * (dR_sq * shape + R_sq * dshape)
+
+
+class ElectrodeLineBlock:
+    """Owns the segment charges ``u_j = q_j / C0`` [V], their charge balances, their Jacobian entries, the
+    loss-of-percolation event, the electrostatic energy and the electrode dissipation (sections 5, 6, 9).
+
+    Shared quantities it offers (``electrical``): segment voltages ``v_j = u_j c(lam0)/c(lam)``, the link
+    resistances and currents; it takes the current into the first segment from the drive port."""
+
+    name = "electrode line"
+
+    def __init__(self, sheet: SheetResistance, line: LineGeometry, mode: Mode, c0: float, C0: float, port):
+        self.sheet, self.line, self.mode = sheet, line, mode
+        self.N = line.N
+        self.c0, self.C0 = c0, C0  # rest capacitance factor and segment capacitance [F]
+        self.port = port
+        self.lam_max = sheet.lam_dep  # remembered maximum stretch, updated after each accepted step
+        # the remembered maximum is the one state updated between steps: only then must the solver step in Python
+        self.needs_step_hook = sheet.law == "percolation" and sheet.memory and sheet.R_sq0 > 0
+
+    def declare(self, lay) -> None:
+        self.sU = lay.add("segment_charge_over_C0", "V", True, self.N)
+
+    # -- shared quantities ----------------------------------------------------------------------------
+    def electrical(self, t: float, lam: float, u: np.ndarray) -> dict:
+        """Segment voltages, link resistances and currents at one state (lam a float, u a 1-D array)."""
+        mode, line, N = self.mode, self.line, self.N
+        c, dc = mode.cap(lam), mode.dcap(lam)
+        a = self.c0 / c  # dv/du
+        v = u * a
+        R_sq, dR_sq = self.sheet(lam, max(self.lam_max, lam))
+        R_line, dR_line = line.line_resistance(R_sq, dR_sq, lam)
+        r = line.share * R_line
+        i0, di0_dv1, di0_dr1 = self.port.current(t, v[0], r[0])
+        I = np.empty(N + 1)
+        I[0] = i0
+        if N > 1:
+            I[1:N] = (v[:-1] - v[1:]) * (N / R_line)  # links 2..N are R / N each
+        I[N] = 0.0
+        return dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r=r, I=I,
+                    di0_dv1=di0_dv1, di0_dr1=di0_dr1)
+
+    # -- rows -----------------------------------------------------------------------------------------
+    def rhs(self, ctx, f: np.ndarray) -> None:
+        I = ctx.el["I"]
+        f[self.sU] = (I[:-1] - I[1:]) / self.C0  # in through link j, out through link j + 1
+
+    # -- Jacobian -------------------------------------------------------------------------------------
+    def pattern(self, L: int) -> list[tuple[int, int]]:
+        U, N = list(range(self.sU.start, self.sU.stop)), self.N
+        out = []
+        for j, uj in enumerate(U):
+            out.append((uj, L))
+            out += [(uj, U[j + dj]) for dj in (-1, 0, 1) if 0 <= j + dj < N]
+        return out
+
+    def bind(self, slot: dict, L: int) -> None:
+        U, N = list(range(self.sU.start, self.sU.stop)), self.N
+        self._ix_U_L = np.array([slot[(u, L)] for u in U], dtype=np.intp)
+        self._ix_U_U = np.array([slot[(u, u)] for u in U], dtype=np.intp)
+        self._ix_U_lo = np.array([slot[(U[j], U[j - 1])] for j in range(1, N)], dtype=np.intp)
+        self._ix_U_up = np.array([slot[(U[j], U[j + 1])] for j in range(N - 1)], dtype=np.intp)
+
+    def jac(self, ctx, vals: np.ndarray) -> None:
+        el, N = ctx.el, self.N
+        v, a, r, I = el["v"], el["a"], el["r"], el["I"]
+        dv_dlam = -v * el["dc"] / el["c"]
+        dRl = el["dR_line"]
+        dI_dlam = np.zeros(N + 1)
+        # I_0 = i0 from the port (module docstring of blocks.drive)
+        dI_dlam[0] = el["di0_dv1"] * dv_dlam[0] + el["di0_dr1"] * self.line.share[0] * dRl
+        if N > 1:
+            dI_dlam[1:N] = (dv_dlam[:-1] - dv_dlam[1:]) / r[1:] - I[1:N] * dRl / el["R_line"]
+        inv_C0 = 1.0 / self.C0
+        g = a / r  # conductance of each link times dv/du
+        vals[self._ix_U_L] = (dI_dlam[:-1] - dI_dlam[1:]) * inv_C0
+        d_in = -g.copy()
+        d_in[0] = el["di0_dv1"] * a
+        d_out = np.zeros(N)
+        d_out[:-1] = g[1:]
+        vals[self._ix_U_U] = (d_in - d_out) * inv_C0
+        vals[self._ix_U_lo] = g[1:] * inv_C0
+        vals[self._ix_U_up] = g[1:] * inv_C0
+
+    # -- events and energy terms ----------------------------------------------------------------------
+    def events(self) -> list:
+        if self.sheet.law != "percolation":
+            return []
+        floor = 1e-4 ** (1.0 / self.sheet.t)  # the sheet resistance has risen 1e4 x: X / (D - 1) = floor
+        return [("percolation_loss", -1,
+                 lambda ctx: self.sheet.percolation_margin(ctx.lam, max(self.lam_max, ctx.lam)) - floor)]
+
+    def powers(self, ctx) -> dict:
+        el = ctx.el
+        return {"D_electrode": float(np.sum(el["r"] * el["I"][:-1] ** 2))}
+
+    def electrostatic_energy(self, u: np.ndarray, v: np.ndarray) -> float:
+        """sum q_j**2 / 2 C_j = sum C0 u_j v_j / 2 [J]."""
+        return float(np.sum(0.5 * self.C0 * u * v))

@@ -1,0 +1,206 @@
+"""The membrane block: stretch, its rate and the viscous stretches (MODEL.md sections 2-4).
+
+States (offsets from the rest stretch ``lam0``, so the tolerances act on the swing):
+
+    lam - lam0      differential with inertia or damping, else algebraic (quasi-static force balance)
+    w = dlam/dt     only with inertia
+    xi_k - lam0     one per Maxwell branch
+
+Rows: ``dlam/dt = w``, ``(rho L0**2/kappa + M_eff) dw/dt = F - c_d w`` with the net force
+``F = s_load + s_e - s_el - sum s_k``; without inertia ``c_d dlam/dt = F`` or ``0 = F / mu_a``; for a
+prescribed stretch ``0 = lam_p(t) - lam``; ``dxi_k/dt`` the flow rule (constitutive module). The Maxwell
+stress ``s_e = e(lam) <v**2>`` couples this block to every electrode segment: that is its dense row.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import constitutive as con
+from ..mechanics import Mechanics
+
+
+class MembraneBlock:
+    """Owns the mechanical states, their rows, their Jacobian entries, events and energy terms."""
+
+    name = "membrane"
+
+    def __init__(self, mech: Mechanics, lam0: float, branches: list, inertia: bool, prescribed: bool,
+                 prescribed_stretch=None):
+        self.mech = mech
+        self.lam0 = lam0
+        self.branches = branches  # (mu_k, J_k, eta_k)
+        self.K = len(branches)
+        self.inertia = inertia
+        self.damped = mech.c_d > 0.0
+        self.prescribed = prescribed
+        self.prescribed_stretch = prescribed_stretch  # t -> (lam_p, dlam_p/dt) arrays
+
+    # -- states ---------------------------------------------------------------------------------------
+    def declare(self, lay) -> None:
+        self.iL = lay.add("stretch_dev", "-", (self.inertia or self.damped) and not self.prescribed).start
+        self.iW = lay.add("stretch_rate", "1/s", True).start if self.inertia else None
+        self.sX = lay.add("viscous_stretch_dev", "-", True, self.K)
+
+    def unpack(self, y):
+        lam = float(y[self.iL]) + self.lam0
+        w = float(y[self.iW]) if self.inertia else None
+        xi = (y[self.sX] + self.lam0).tolist()
+        return lam, w, xi
+
+    # -- physics shared by rows, Jacobian and outputs (MODEL.md section 4) ---------------------------
+    def stresses(self, lam: float, xi: list, mean_v2: float):
+        """(s_load, s_e, s_el, [s_k]) [Pa] at a stretch, viscous stretches and <v**2>."""
+        mech = self.mech
+        s_e = mech.maxwell_coefficient(lam) * mean_v2
+        s_el = mech.elastic_stress(lam)
+        s_k = [con.branch_stress(mech.mode, lam, x, mu, J) for x, (mu, J, _) in zip(xi, self.branches)]
+        s_load = 0.0 if self.prescribed else mech.load_stress(lam)
+        return s_load, s_e, s_el, s_k
+
+    def net_force(self, ctx) -> float:
+        s_load, s_e, s_el, s_k = ctx.stresses
+        return s_load + s_e - s_el - sum(s_k)
+
+    def stretch_rate(self, t: float, ctx):
+        if self.prescribed:
+            return self.prescribed_stretch(t)[1][0]
+        if self.inertia:
+            return ctx.w
+        return self.net_force(ctx) / self.mech.c_d if self.damped else None
+
+    def force_partials(self, lam: float, xi: list, el: dict, N: int):
+        """(dF/dlam, dF/du_j, dF/dxi_k) of the net force [Pa], with the line's shared quantities ``el``."""
+        mech = self.mech
+        v, a = el["v"], el["a"]
+        dv_dlam = -v * el["dc"] / el["c"]
+        e, de = mech.maxwell_coefficient(lam), mech.maxwell_coefficient_slope(lam)
+        dF_dlam = (0.0 if self.prescribed else mech.load_stiffness(lam)) + de * float(np.dot(v, v)) / N \
+            + e * 2.0 * float(np.dot(v, dv_dlam)) / N - mech.elastic_stiffness(lam)
+        dF_du = e * 2.0 * v * a / N
+        dF_dxi = np.zeros(self.K)
+        for k, (mu, J, _) in enumerate(self.branches):
+            lam_e = lam / xi[k]
+            stiff = con.nominal_stiffness(mech.mode, lam_e, mu, J)
+            dF_dlam -= stiff / xi[k] ** 2
+            dF_dxi[k] = stiff * lam / xi[k] ** 3 + con.nominal_stress(mech.mode, lam_e, mu, J) / xi[k] ** 2
+        return dF_dlam, dF_du, dF_dxi
+
+    # -- rows -----------------------------------------------------------------------------------------
+    def rhs(self, t: float, ctx, f: np.ndarray) -> None:
+        mech, lam, w, xi = self.mech, ctx.lam, ctx.w, ctx.xi
+        F = self.net_force(ctx)
+        if self.prescribed:
+            f[self.iL] = self.prescribed_stretch(t)[0][0] - lam
+        elif self.inertia:
+            f[self.iL] = w
+            f[self.iW] = (F - mech.c_d * w) / mech.inertia
+        elif self.damped:
+            f[self.iL] = F / mech.c_d
+        else:
+            f[self.iL] = F / mech.mu_a  # algebraic: scaled force balance
+        if self.K:
+            f[self.sX] = [con.branch_flow_rate(mech.mode, lam, x, mu, J, eta) for x, (mu, J, eta) in zip(xi, self.branches)]
+
+    # -- Jacobian -------------------------------------------------------------------------------------
+    def pattern(self, U: list[int]) -> list[tuple[int, int]]:
+        L, W = self.iL, self.iW
+        X = list(range(self.sX.start, self.sX.stop))
+        out = []
+        if self.prescribed:
+            out.append((L, L))
+        elif self.inertia:
+            out.append((L, W))
+            out += [(W, c) for c in (L, W, *X, *U)]
+        else:
+            out += [(L, c) for c in (L, *X, *U)]
+        for x in X:
+            out += [(x, L), (x, x)]
+        return out
+
+    def bind(self, slot: dict, U: list[int]) -> None:
+        """Index arrays of the entries filled vectorised (after the system built its slot map)."""
+        F_row = self.iW if self.inertia else self.iL
+        self._ix_F_U = np.array([slot.get((F_row, u), -1) for u in U], dtype=np.intp)
+        self._slot = slot
+
+    def jac(self, ctx, vals: np.ndarray, N: int) -> None:
+        mech, slot, lam, xi = self.mech, self._slot, ctx.lam, ctx.xi
+        L, W = self.iL, self.iW
+        dF_dlam, dF_du, dF_dxi = self.force_partials(lam, xi, ctx.el, N)
+        if self.prescribed:
+            vals[slot[L, L]] = -1.0
+        elif self.inertia:
+            Minv = 1.0 / mech.inertia
+            vals[slot[L, W]] = 1.0
+            vals[slot[W, L]] = dF_dlam * Minv
+            vals[slot[W, W]] = -mech.c_d * Minv
+            for k in range(self.K):
+                vals[slot[W, self.sX.start + k]] = dF_dxi[k] * Minv
+            vals[self._ix_F_U] = dF_du * Minv
+        else:
+            scale = 1.0 / (mech.c_d if self.damped else mech.mu_a)
+            vals[slot[L, L]] = dF_dlam * scale
+            for k in range(self.K):
+                vals[slot[L, self.sX.start + k]] = dF_dxi[k] * scale
+            vals[self._ix_F_U] = dF_du * scale
+        cdash = con.dashpot_factor(mech.mode)
+        for k, (mu, J, eta) in enumerate(self.branches):
+            x = self.sX.start + k
+            lam_e = lam / xi[k]
+            D = con.branch_driving(mech.mode, lam, xi[k], mu, J)
+            I1e, dI1e = mech.mode.I1(lam_e), mech.mode.dI1(lam_e)
+            dD = con.dW_dI1(I1e, mu, J) * dI1e + lam_e * (con.d2W_dI12(I1e, mu, J) * dI1e**2
+                                                          + con.dW_dI1(I1e, mu, J) * mech.mode.d2I1(lam_e))
+            vals[slot[x, L]] = dD / (cdash * eta)
+            vals[slot[x, x]] = (D - lam_e * dD) / (cdash * eta)
+
+    # -- events ---------------------------------------------------------------------------------------
+    def events(self, pull_in_stretch: float | None, N: int, c0: float) -> list:
+        """(name, direction, g(ctx)) of the membrane's physical events."""
+        mech = self.mech
+        out = []
+        if math.isfinite(mech.Jm_a):
+            # 1 % of the lock left: (1 - (I1 - 3)/Jm) falls to 0.01
+            out.append(("gent_lock", -1, lambda ctx: 1.0 - (mech.mode.I1(ctx.lam) - 3.0) / mech.Jm_a - 0.01))
+        if pull_in_stretch is not None and not self.prescribed:
+            v2_fold = max(mech.voltage_squared(pull_in_stretch), 1.0)
+
+            def pull_in(ctx):
+                # past the quasi-static fold with more voltage than any relaxed equilibrium there can hold
+                mean_v2 = float(np.dot(ctx.u, ctx.u)) * (c0 / mech.mode.cap(ctx.lam)) ** 2 / N
+                return min(ctx.lam - pull_in_stretch, (mean_v2 - mech.voltage_squared(ctx.lam)) / v2_fold)
+
+            out.append(("pull_in", 1, pull_in))
+        return out
+
+    # -- energy terms (MODEL.md section 9) ------------------------------------------------------------
+    def powers(self, t: float, ctx) -> dict:
+        """Dissipation and work rates [W]: viscous, damping, work of the film on a prescribing clamp."""
+        mech, lam, w, xi = self.mech, ctx.lam, ctx.w, ctx.xi
+        mV = mech.mode.multiplicity * mech.volume
+        s_load, s_e, s_el, s_k = ctx.stresses
+        c = con.dashpot_factor(mech.mode)
+        p = {"D_viscous": 0.0, "D_damping": 0.0, "W_prescribed": 0.0}
+        for k, (mu, J, eta) in enumerate(self.branches):
+            d = con.branch_flow_rate(mech.mode, lam, xi[k], mu, J, eta) / xi[k]
+            p["D_viscous"] += mech.volume * c * eta * d * d
+        if self.inertia and mech.c_d > 0:
+            p["D_damping"] = mV * mech.c_d * w * w
+        elif self.damped and not self.prescribed:
+            F = self.net_force(ctx)
+            p["D_damping"] = mV * F * F / mech.c_d
+        if self.prescribed:
+            s_presc = s_el + sum(s_k) - s_e  # stress the clamp exerts on the film
+            p["W_prescribed"] = -mV * s_presc * self.prescribed_stretch(t)[1][0]
+        return p
+
+    def elastic_energy(self, lam: float, xi: list) -> float:
+        """Springs and electrodes, branches at their elastic stretch lam / xi_k [J]."""
+        mech = self.mech
+        U = float(mech.elastic_energy(lam))
+        for k, (mu, J, _) in enumerate(self.branches):
+            U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
+        return U
