@@ -100,8 +100,13 @@ def make_plan(scene: Scene) -> Plan:
     decisions = []
     lumped = a.electrode_model == "lumped"
     N = 1 if lumped else a.segments
-    decisions.append(Decision("electrode line", "lumped R/3" if lumped else f"{N} midpoint segments",
-                              "exact at low frequency" if lumped else "second order in 1/N (docs/model.md)"))
+    if scene.electrodes.sheet_resistance_ohm_per_sq == 0.0:
+        # ideal electrodes: every segment sits at the tab voltage, one segment is the exact model
+        N, lumped = 1, False
+        decisions.append(Decision("electrode line", "1 segment", "ideal electrodes (sheet resistance 0)"))
+    else:
+        decisions.append(Decision("electrode line", "lumped R/3" if lumped else f"{N} midpoint segments",
+                                  "exact at low frequency" if lumped else "second order in 1/N (docs/model.md)"))
     prescribed = scene.load.kind != "force"
     inertia = mb.inertia and not prescribed
     decisions.append(Decision("inertia", "on" if inertia else "off",

@@ -80,6 +80,9 @@ class DeaSystem:
             self.lam0 = float(self.prescribed_stretch(0.0)[0][0])
         else:
             self.lam0 = mech.rest_stretch()
+        if segments > 1 and scene.electrodes.sheet_resistance_ohm_per_sq == 0.0:
+            raise SceneError("analysis.segments", segments, "1 for ideal electrodes (sheet resistance 0): "
+                             "the links between segments would have no resistance")
         self.N = segments
         self.branches = [(b.shear_modulus_Pa, b.lock_Jm, b.shear_modulus_Pa * b.relaxation_time_s)
                          for b in scene.elastomer.branches]

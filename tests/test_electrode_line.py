@@ -147,3 +147,17 @@ def test_loss_of_percolation_is_an_event_not_a_nan():
     assert lam_ev < np.sqrt(D)
     for name in ("stretch", "sheet_resistance_ohm_per_sq", "current_A"):
         assert np.all(np.isfinite(r[name]))
+
+
+def test_ideal_electrodes_are_one_segment_behind_the_source_resistance():
+    """Sheet resistance 0: the plan takes one segment; the film charges as C behind R_s (tau = R_s C)."""
+    from dynsim.mechanics import Mechanics
+
+    sc = clamped(16).replace(electrodes={"sheet_resistance_ohm_per_sq": 0.0},
+                             drive={"waveform": "dc", "amplitude_V": 100.0, "series_resistance_ohm": 1e5})
+    C = float(Mechanics.from_scene(sc).capacitance(1.0))
+    tau = 1e5 * C
+    r = Simulation(sc.replace(analysis={"t_end_s": 5 * tau, "rtol": 1e-8})).run()
+    assert r.system.N == 1
+    t, v = r["time_s"], r["terminal_voltage_V"]
+    assert np.max(np.abs(v - 100.0 * (1 - np.exp(-t / tau)))) < 1e-5 * 100.0

@@ -178,15 +178,16 @@ class ElectrodeLineBlock:
         if N > 1:
             dI_dlam[1:N] = (dv_dlam[:-1] - dv_dlam[1:]) / r[1:] - I[1:N] * dRl / el["R_line"]
         inv_C0 = 1.0 / self.C0
-        g = a / r  # conductance of each link times dv/du
+        g = a / r[1:]  # conductance of links 2..N times dv/du (link 1 is the port's)
         vals[self._ix_U_L] = (dI_dlam[:-1] - dI_dlam[1:]) * inv_C0
-        d_in = -g.copy()
+        d_in = np.empty(N)
         d_in[0] = el["di0_dv1"] * a
+        d_in[1:] = -g
         d_out = np.zeros(N)
-        d_out[:-1] = g[1:]
+        d_out[:-1] = g
         vals[self._ix_U_U] = (d_in - d_out) * inv_C0
-        vals[self._ix_U_lo] = g[1:] * inv_C0
-        vals[self._ix_U_up] = g[1:] * inv_C0
+        vals[self._ix_U_lo] = g * inv_C0
+        vals[self._ix_U_up] = g * inv_C0
 
     # -- events and energy terms ----------------------------------------------------------------------
     def events(self) -> list:
