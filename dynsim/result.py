@@ -92,7 +92,7 @@ class TransientResult:
                 lam, w, xi, u, el = ctx.lam, ctx.w, ctx.xi, ctx.u, ctx.el
                 s_load, s_e, s_el, s_k = ctx.stresses
                 mv2 = ctx.mean_v2
-                v, I, r = el["v"], el["I"], el["r"]
+                v, I, r1 = el["v"], el["I"], el["r1"]
                 C_seg = sysm.C0 * sysm.c0 / el["c"]
                 rate = sysm.membrane.stretch_rate(t[j], ctx)
                 vals = {
@@ -100,7 +100,7 @@ class TransientResult:
                     "thickness_stretch": mech.mode.thickness_stretch(lam),
                     "thickness_m": mech.H * mech.mode.thickness_stretch(lam),
                     "area_m2": mech.L0 * mech.W0 * mech.mode.area_stretch(lam),
-                    "source_voltage_V": sysm.waveform(t[j]), "terminal_voltage_V": v[0] + r[0] * I[0],
+                    "source_voltage_V": sysm.waveform(t[j]), "terminal_voltage_V": v[0] + r1 * I[0],
                     "current_A": I[0], "charge_C": float(np.sum(sysm.C0 * u)),
                     "capacitance_F": C_seg * sysm.N, "electrode_resistance_ohm": el["R_line"],
                     "sheet_resistance_ohm_per_sq": sysm.sheet(lam, max(lam_max[j], lam))[0],

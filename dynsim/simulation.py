@@ -30,7 +30,7 @@ class Simulation:
         s = self.system
         lam, _, _, u = s._unpack(y)
         el = s._electrical(t, lam, u)
-        return el["v"][0] + el["r"][0] * el["I"][0]
+        return el["v"][0] + el["r1"] * el["I"][0]
 
     def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | None = None,
             t_end: float | None = None) -> TransientResult:

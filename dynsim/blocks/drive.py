@@ -161,5 +161,5 @@ class SourcePort:
         el = ctx.el
         vs = self.waveform(t)
         i0 = el["I"][0]
-        v_tab = el["v"][0] + el["r"][0] * i0
+        v_tab = el["v"][0] + el["r1"] * i0
         return {"E_source": vs * i0, "D_source": (vs - v_tab) * i0}

@@ -136,15 +136,19 @@ class ElectrodeLineBlock:
         v = u * a
         R_sq, dR_sq = self.sheet(lam, max(self.lam_max, lam))
         R_line, dR_line = line.line_resistance(R_sq, dR_sq, lam)
-        r = line.share * R_line
-        i0, di0_dv1, di0_dr1 = self.port.current(t, v[0], r[0])
+        r1 = line.share[0] * R_line  # the other links are R_line / N each (link_resistances)
+        i0, di0_dv1, di0_dr1 = self.port.current(t, v[0], r1)
         I = np.empty(N + 1)
         I[0] = i0
         if N > 1:
             I[1:N] = (v[:-1] - v[1:]) * (N / R_line)  # links 2..N are R / N each
         I[N] = 0.0
-        return dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r=r, I=I,
+        return dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r1=r1, I=I,
                     di0_dv1=di0_dv1, di0_dr1=di0_dr1)
+
+    def link_resistances(self, el: dict) -> np.ndarray:
+        """r_k of every link [ohm], from the tab (link 1) to the last segment."""
+        return self.line.share * el["R_line"]
 
     # -- rows -----------------------------------------------------------------------------------------
     def rhs(self, ctx, f: np.ndarray) -> None:
@@ -169,7 +173,8 @@ class ElectrodeLineBlock:
 
     def jac(self, ctx, vals: np.ndarray) -> None:
         el, N = ctx.el, self.N
-        v, a, r, I = el["v"], el["a"], el["r"], el["I"]
+        v, a, I = el["v"], el["a"], el["I"]
+        r = self.link_resistances(el)
         dv_dlam = -v * el["dc"] / el["c"]
         dRl = el["dR_line"]
         dI_dlam = np.zeros(N + 1)
@@ -199,7 +204,7 @@ class ElectrodeLineBlock:
 
     def powers(self, ctx) -> dict:
         el = ctx.el
-        return {"D_electrode": float(np.sum(el["r"] * el["I"][:-1] ** 2))}
+        return {"D_electrode": float(np.sum(self.link_resistances(el) * el["I"][:-1] ** 2))}
 
     def electrostatic_energy(self, u: np.ndarray, v: np.ndarray) -> float:
         """sum q_j**2 / 2 C_j = sum C0 u_j v_j / 2 [J]."""

@@ -37,6 +37,7 @@ class MembraneBlock:
         self.damped = mech.c_d > 0.0
         self.prescribed = prescribed
         self.prescribed_stretch = prescribed_stretch  # t -> (lam_p, dlam_p/dt) arrays
+        self.inertia_coefficient = mech.inertia  # [kg/m], constant: computed once for the residual
 
     # -- states ---------------------------------------------------------------------------------------
     def declare(self, lay) -> None:
@@ -96,7 +97,7 @@ class MembraneBlock:
             f[self.iL] = self.prescribed_stretch(t)[0][0] - lam
         elif self.inertia:
             f[self.iL] = w
-            f[self.iW] = (F - mech.c_d * w) / mech.inertia
+            f[self.iW] = (F - mech.c_d * w) / self.inertia_coefficient
         elif self.damped:
             f[self.iL] = F / mech.c_d
         else:
