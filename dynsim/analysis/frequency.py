@@ -6,8 +6,9 @@ fixed stretch the exact distributed-line admittance can replace the ladder (MODE
 
 Large signal: the full nonlinear DAE driven by ``bias + A sin(w t)``, integrated period by period until the
 state changes by less than ``periodic_tol`` of its swing over one period (periodic steady state). It starts
-from the linear periodic solution about the operating point, so only the nonlinear correction has to decay;
-the periodic orbit it converges to does not depend on the start. The last period gives the fundamental and
+from the linear periodic solution about the operating point plus the second-order shift of the mean (the
+period average of the quadratic terms, solved at DC), so only higher-order corrections have to decay; the
+periodic orbit it converges to does not depend on the start. The last period gives the fundamental and
 harmonics (DFT of uniform samples), the THD, the drift of the mean per period, and the hysteresis loops.
 """
 
@@ -17,6 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse.linalg as spla
 
 from ..errors import SceneError
 from ..frequency_response import FrequencyResponse
@@ -159,10 +161,18 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     times = np.linspace(0.0, T, n + 1)
     y = operating_point(system, bias)
     if start == "linear":
-        keep = np.ones(system.n, bool)
-        keep[system.sQ] = False
-        y = y.copy()
-        y[np.nonzero(keep)[0]] += (-1j * A * x).real
+        keep = np.nonzero(~np.isin(np.arange(system.n), np.arange(system.n)[system.sQ]))[0]
+        Z = np.zeros(system.n, complex)
+        Z[keep] = -1j * A * x  # complex amplitude of the linear periodic solution
+        # second order: the period average of the quadratic terms (the Maxwell stress goes as v**2) shifts the
+        # mean state; without this shift the orbit would start off its mean and ring at the resonance.
+        # <f2> = (f(y+Zr) - 2 f(y) + f(y-Zr) + same with Zi) / 4, taken at the bias (sin = 0 at t = 0)
+        f0 = system.rhs(0.0, y)
+        f2 = sum(system.rhs(0.0, y + d) + system.rhs(0.0, y - d) - 2 * f0 for d in (Z.real, Z.imag)) / 4.0
+        lm = linearize(system, 0.0, y)
+        shift = np.zeros(system.n)
+        shift[keep] = -spla.spsolve(lm.A.tocsc(), f2[keep])  # A shift + <f2> = 0 at DC
+        y = y + Z.real + shift
     iL, sU = system.iL, system.sU
     means: list[float] = []
     history: list[np.ndarray] = [y.copy()]
