@@ -13,9 +13,8 @@ from dynsim.plan import planned_system
 from dynsim.simulation import Simulation
 from dynsim.spice.export import export_netlist, small_signal_deck, subckt_name, subckt_text
 from dynsim.spice.ngspice import run_ngspice
-from dynsim.system import DeaSystem
 
-from test_electrode_line import clamped, closed_form_Y, line_RC
+from test_electrode_line import clamped, line_RC
 
 NETLISTS = Path(__file__).parent.parent / "netlists"
 TRANSIENT = [n for n in builtin.names() if builtin.load(n).analysis.kind == "transient"]
@@ -50,27 +49,16 @@ def test_committed_netlists_match_fresh_exports(name):
 
 
 def test_clamped_admittance_urc_ladder_and_closed_form_agree():
-    s = DeaSystem.from_scene(clamped(64), ledger=False)
+    from dynsim.analysis.crosscheck import urc_check
+
+    sc = clamped(64)
+    s = planned_system(sc)
     R, C = line_RC(s)
     fc = 1 / (2 * np.pi * R * C)
-    # ngspice's own distributed line: URC with fine lumps
-    L = 0.02
-    urc = run_ngspice(f"""URC line
-Vsrc tab 0 DC 0 AC 1
-U1 tab far 0 urcm L={L} N=100
-Rfar far 0 1e15
-.model urcm URC(K=1.05 FMAX={fc * 1000:g} RPERL={R / L:.12g} CPERL={C / L:.12g})
-.ac dec 10 {fc / 100:.12g} {fc * 30:.12g}
-.end
-""").plot("AC")
-    f = urc["frequency"].real
-    w = 2 * np.pi * f
-    Y_urc = -urc["i(vsrc)"] / urc["v(tab)"]
-    Y_cf = closed_form_Y(w, R, C)
-    Y_ladder = linearize(s, 0.0, np.zeros(s.n)).admittance(w)
-    assert np.max(np.abs(Y_urc - Y_cf) / np.abs(Y_cf)) < 2e-3
-    assert np.max(np.abs(Y_ladder - Y_cf) / np.abs(Y_cf)) < 2e-3
-    assert np.max(np.abs(Y_ladder - Y_urc) / np.abs(Y_urc)) < 3e-3
+    u = urc_check(sc, fc / 100, fc * 30)
+    assert u.R_ohm == pytest.approx(R) and u.C_F == pytest.approx(C)
+    dev = u.max_rel_dev()
+    assert dev["urc_vs_line"] < 2e-3 and dev["ladder_vs_line"] < 2e-3 and dev["ladder_vs_urc"] < 3e-3
     # the exported deck's .ac about its operating point is the same ladder
     ac = run_ngspice(small_signal_deck(s, fc / 100, fc * 30, 10)).plot("AC")
     Y_deck = -ac["i(vsrc)"] / ac["v(tab)"]

@@ -76,3 +76,55 @@ def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: f
     return CrossCheck(t, lam_d, lam_ng, i_d, i_ng, float(np.max(np.abs(lam_d - lam_ng)) / swing),
                       float(np.max(np.abs(i_d - i_ng)) / peak), dyn_wall, ng.wall_time_s, settings.to_dict(),
                       sim.system.N)
+
+
+@dataclass
+class URCCheck:
+    """Terminal admittance of a clamped actuator three ways: ngspice's URC line, dynsim's ladder, closed form."""
+
+    f_Hz: np.ndarray
+    Y_urc_S: np.ndarray
+    Y_ladder_S: np.ndarray
+    Y_line_S: np.ndarray
+    R_ohm: float
+    C_F: float
+
+    def max_rel_dev(self) -> dict:
+        return {"urc_vs_line": float(np.max(np.abs(self.Y_urc_S / self.Y_line_S - 1))),
+                "ladder_vs_line": float(np.max(np.abs(self.Y_ladder_S / self.Y_line_S - 1))),
+                "ladder_vs_urc": float(np.max(np.abs(self.Y_ladder_S / self.Y_urc_S - 1)))}
+
+
+def urc_check(scene: Scene, f_start_Hz: float, f_stop_Hz: float, points_per_decade: int = 10,
+              lumps: int = 100) -> URCCheck:
+    """The clamped electrode as ngspice's uniform distributed RC line (``URC``, ``K = 1.05``, ``lumps``
+    segments), against dynsim's linearized ladder and the closed form ``sqrt(j w C/R) tanh(sqrt(j w R C))``
+    (MODEL.md section 6). The source resistance is left out: this compares the lines themselves."""
+    from ..linearize import linearize, operating_point
+    from ..plan import planned_system
+
+    if scene.load.kind != "clamp":
+        raise SpiceError(f"urc_check needs a clamped actuator (load.kind = 'clamp'), scene '{scene.name}' has "
+                         f"'{scene.load.kind}'")
+    sc = scene.replace(drive={"series_resistance_ohm": 0.0, "bias_V": 0.0, "waveform": "dc", "amplitude_V": 0.0})
+    system = planned_system(sc)
+    lam = system.lam0
+    R_sq, _ = system.sheet(lam, lam)
+    R, _ = system.line.line_resistance(R_sq, 0.0, lam)
+    C = float(system.mech.capacitance(lam))
+    L = system.mech.L0
+    deck = f"""URC check of scene '{scene.name}'
+Vsrc tab 0 DC 0 AC 1
+U1 tab far 0 urcm L={L!r} N={lumps}
+Rfar far 0 1e15
+.model urcm URC(K=1.05 FMAX={f_stop_Hz * 100:.12g} RPERL={R / L:.12g} CPERL={C / L:.12g})
+.ac dec {points_per_decade} {f_start_Hz:.12g} {f_stop_Hz:.12g}
+.end
+"""
+    ac = run_ngspice(deck).plot("AC")
+    f = ac["frequency"].real
+    w = 2 * np.pi * f
+    Y_urc = -ac["i(vsrc)"] / ac["v(tab)"]
+    Y_lad = linearize(system, 0.0, operating_point(system, 0.0)).admittance(w)
+    Y_line = np.sqrt(1j * w * C / R) * np.tanh(np.sqrt(1j * w * R * C))
+    return URCCheck(f, Y_urc, Y_lad, Y_line, float(R), C)
