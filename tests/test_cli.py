@@ -93,3 +93,37 @@ def test_bias_beyond_instability_is_a_scene_error_and_writes_nothing(tmp_path):
     p = run("run", str(scene_file), "--out", str(out))
     assert p.returncode == 2 and "drive.bias_V" in p.stderr and "instability" in p.stderr
     assert not out.exists()
+
+
+def test_frequency_jobs_write_the_frequency_summary(tmp_path):
+    """small_signal and blocking jobs: summary key 'frequency' with f_Hz, magnitudes and phases, and for
+    blocking the DC force and the -3 dB bandwidth (which the RC-line estimate must match within 2 %)."""
+    p = run("run", "vhb_small_signal", "--out", str(tmp_path / "ss"), "--no-plots")
+    assert p.returncode == 0, p.stderr
+    fr = json.loads((tmp_path / "ss" / "summary.json").read_text())["frequency"]
+    assert len(fr["f_Hz"]) == 200 and len(fr["stretch"]["magnitude"]) == 200
+    assert fr["bias_V"] == 2000.0 and fr["operating_stretch"] > 3.0
+    p = run("run", "cnt_blocking", "--out", str(tmp_path / "bl"), "--no-plots")
+    assert p.returncode == 0, p.stderr
+    b = json.loads((tmp_path / "bl" / "summary.json").read_text())["frequency"]
+    assert b["blocking_force_dc_N"] > 0 and b["bandwidth_3db_Hz"] > 0
+    assert abs(b["bandwidth_3db_Hz"] / b["line_rc_bandwidth_3db_Hz"] - 1) < 0.02
+    assert abs(b["large_signal"]["magnitude"][0] - 1) < 0.01  # normalized to DC
+
+
+def test_large_signal_job_reports_harmonics_and_convergence(tmp_path):
+    from dynsim import builtin as b
+
+    text = b.path("vhb_small_signal").read_text().replace('kind = "small_signal"', 'kind = "large_signal"')
+    text = text.replace("f_start_Hz = 1.0", "f_start_Hz = 50.0").replace("f_stop_Hz = 1e4", "f_stop_Hz = 500.0")
+    text += "large_signal_points = 2\n"
+    scene_file = tmp_path / "ls.toml"
+    scene_file.write_text(text)
+    p = run("run", str(scene_file), "--out", str(tmp_path / "out"))
+    assert p.returncode == 0, p.stderr
+    fr = json.loads((tmp_path / "out" / "summary.json").read_text())["frequency"]
+    rows = fr["harmonics"]["stretch"]
+    assert len(rows) == 2 and all(r["converged"] and r["periods"] >= 2 for r in rows)
+    # 20 V on 2 kV: the second harmonic is about a hundredth of the first, or less
+    assert all(r["harmonic_magnitudes"][1] < 0.05 * r["harmonic_magnitudes"][0] for r in rows)
+    assert (tmp_path / "out" / "hysteresis_loops.png").exists()
