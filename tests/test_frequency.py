@@ -146,3 +146,14 @@ def test_frequency_response_exports(tmp_path):
     fig = fr.bode()
     assert len(fig.axes) == 2
     assert fr.nyquist().axes
+
+
+def test_unbiased_sine_moves_the_film_at_twice_the_drive_frequency():
+    """The Maxwell stress goes as v**2: without bias the stretch has no first harmonic, a second one, and a
+    mean above rest."""
+    sc = membrane(drive={"bias_V": 0.0, "amplitude_V": 1000.0}, analysis={"periodic_tol": 1e-5})
+    (st,) = large_signal(sc, np.array([20.0])).states
+    X = st.harmonics["stretch"]
+    assert st.converged
+    assert abs(X[1]) < 1e-3 * abs(X[2])
+    assert X[0].real > Mechanics.from_scene(sc).rest_stretch()

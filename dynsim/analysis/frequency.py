@@ -146,14 +146,26 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     a = scene.analysis
     sc = scene.replace(drive={"waveform": "sine", "frequency_Hz": f_Hz}, analysis={"ledger": False})
     bias, A = sc.drive.bias_V, sc.drive.amplitude_V
-    # the linear periodic solution: the start, and the stretch swing that the tolerance must resolve (far
-    # above a resonance it is orders of magnitude below the quasi-static estimate of the plan)
+    # the start: the linear periodic solution about the operating point plus the second-order shift of the
+    # mean. The Maxwell stress goes as v**2, so the period average of the quadratic terms,
+    # <f2> = (f(y+Zr) - 2 f(y) + f(y-Zr) + same with Zi) / 4 at the bias (sin = 0 at t = 0), moves the mean
+    # state by -A^-1 <f2>; without it the orbit starts off its mean and rings at the resonance.
     lin_sys = planned_system(sc)
     y_op = operating_point(lin_sys, bias)
-    x = linearize(lin_sys, 0.0, y_op).solve(2 * np.pi * f_Hz)  # per unit phasor; A sin = Re(-jA e^{jwt})
+    lm = linearize(lin_sys, 0.0, y_op)
+    x = lm.solve(2 * np.pi * f_Hz)  # per unit phasor; A sin = Re(-jA e^{jwt})
+    keep = np.nonzero(~np.isin(np.arange(lin_sys.n), np.arange(lin_sys.n)[lin_sys.sQ]))[0]
+    Z = np.zeros(lin_sys.n, complex)
+    Z[keep] = -1j * A * x
+    f0 = lin_sys.rhs(0.0, y_op)
+    f2 = sum(lin_sys.rhs(0.0, y_op + d) + lin_sys.rhs(0.0, y_op - d) - 2 * f0 for d in (Z.real, Z.imag)) / 4.0
+    shift = np.zeros(lin_sys.n)
+    shift[keep] = -spla.spsolve(lm.A.tocsc(), f2[keep])
     if a.atol_stretch is None:
-        swing = 2 * A * abs(x[lin_sys.iL])
-        sc = sc.replace(analysis={"atol_stretch": max(0.1 * a.rtol * swing, 1e-300)})
+        # the stretch swing the tolerance must resolve: far above a resonance it is orders of magnitude below
+        # the plan's quasi-static estimate; without a bias it is second order (the 2f motion)
+        swing = max(2 * A * abs(x[lin_sys.iL]), 2 * abs(shift[lin_sys.iL]))
+        sc = sc.replace(analysis={"atol_stretch": max(0.1 * a.rtol * swing, 1e-15)})
     sim = Simulation(sc)
     system = sim.system
     T = 1.0 / f_Hz
@@ -161,17 +173,6 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     times = np.linspace(0.0, T, n + 1)
     y = operating_point(system, bias)
     if start == "linear":
-        keep = np.nonzero(~np.isin(np.arange(system.n), np.arange(system.n)[system.sQ]))[0]
-        Z = np.zeros(system.n, complex)
-        Z[keep] = -1j * A * x  # complex amplitude of the linear periodic solution
-        # second order: the period average of the quadratic terms (the Maxwell stress goes as v**2) shifts the
-        # mean state; without this shift the orbit would start off its mean and ring at the resonance.
-        # <f2> = (f(y+Zr) - 2 f(y) + f(y-Zr) + same with Zi) / 4, taken at the bias (sin = 0 at t = 0)
-        f0 = system.rhs(0.0, y)
-        f2 = sum(system.rhs(0.0, y + d) + system.rhs(0.0, y - d) - 2 * f0 for d in (Z.real, Z.imag)) / 4.0
-        lm = linearize(system, 0.0, y)
-        shift = np.zeros(system.n)
-        shift[keep] = -spla.spsolve(lm.A.tocsc(), f2[keep])  # A shift + <f2> = 0 at DC
         y = y + Z.real + shift
     iL, sU = system.iL, system.sU
     means: list[float] = []
