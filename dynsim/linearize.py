@@ -89,16 +89,18 @@ class LinearModel:
         self._minus_A = -np.asarray(self.A.tocsr()[coo.row, coo.col]).ravel()
         self._diag_slots = np.nonzero(coo.row == coo.col)[0]
 
-    def solve(self, omega: float) -> np.ndarray:
-        """State response x(w) to a unit source-voltage phasor: one sparse LU (or a dense solve when small)."""
+    def solve(self, omega: float, rhs: np.ndarray | None = None) -> np.ndarray:
+        """Solve ``(j w M - A) x = rhs`` (default ``B``: the response to a unit source-voltage phasor): one
+        sparse LU, or a dense solve when small."""
+        b = (self.B if rhs is None else rhs).astype(complex)
         if self._dense is not None:
             K = self._dense.astype(complex)
             K[np.diag_indices_from(K)] += 1j * omega * self.M
-            return np.linalg.solve(K, self.B.astype(complex))
+            return np.linalg.solve(K, b)
         data = self._minus_A.astype(complex)
         data[self._diag_slots] += 1j * omega * self.M
         K = sp.csc_matrix((data, self._indices, self._indptr), shape=(len(self.M), len(self.M)))
-        return spla.splu(K).solve(self.B.astype(complex))
+        return spla.splu(K).solve(b)
 
     def _solve_all(self, omega: np.ndarray) -> np.ndarray:
         """x(w) for every frequency: stacked dense solves in blocks when small, else one sparse LU each."""

@@ -146,10 +146,10 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     a = scene.analysis
     sc = scene.replace(drive={"waveform": "sine", "frequency_Hz": f_Hz}, analysis={"ledger": False})
     bias, A = sc.drive.bias_V, sc.drive.amplitude_V
-    # the start: the linear periodic solution about the operating point plus the second-order shift of the
-    # mean. The Maxwell stress goes as v**2, so the period average of the quadratic terms,
-    # <f2> = (f(y+Zr) - 2 f(y) + f(y-Zr) + same with Zi) / 4 at the bias (sin = 0 at t = 0), moves the mean
-    # state by -A^-1 <f2>; without it the orbit starts off its mean and rings at the resonance.
+    # the start: the linear periodic solution about the operating point plus its second-order corrections.
+    # The Maxwell stress goes as v**2: the quadratic terms of f along the linear orbit, evaluated at the bias
+    # (sin = 0 at t = 0), shift the mean state (-A^-1 <f2>) and drive a second harmonic; without them the
+    # orbit starts off its mean and rings at the resonance.
     lin_sys = planned_system(sc)
     y_op = operating_point(lin_sys, bias)
     lm = linearize(lin_sys, 0.0, y_op)
@@ -158,13 +158,21 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     Z = np.zeros(lin_sys.n, complex)
     Z[keep] = -1j * A * x
     f0 = lin_sys.rhs(0.0, y_op)
-    f2 = sum(lin_sys.rhs(0.0, y_op + d) + lin_sys.rhs(0.0, y_op - d) - 2 * f0 for d in (Z.real, Z.imag)) / 4.0
+
+    def H(d):  # second difference along d: the quadratic form H[d, d] of f (plus fourth-order terms)
+        return (lin_sys.rhs(0.0, y_op + d) + lin_sys.rhs(0.0, y_op - d) - 2 * f0)[keep]
+
+    H_rr, H_ii = H(Z.real), H(Z.imag)
+    H_ri = (H(Z.real + Z.imag) - H(Z.real - Z.imag)) / 4.0  # polarization
     shift = np.zeros(lin_sys.n)
-    shift[keep] = -spla.spsolve(lm.A.tocsc(), f2[keep])
+    shift[keep] = -spla.spsolve(lm.A.tocsc(), (H_rr + H_ii) / 4.0)  # the mean: A shift + <f2> = 0
+    # the second harmonic: (2 j w M - A) Y2 = F2 with F2 = (H_rr - H_ii)/4 + j H_ri/2
+    Y2 = np.zeros(lin_sys.n, complex)
+    Y2[keep] = lm.solve(4 * np.pi * f_Hz, (H_rr - H_ii) / 4.0 + 0.5j * H_ri)
     if a.atol_stretch is None:
         # the stretch swing the tolerance must resolve: far above a resonance it is orders of magnitude below
         # the plan's quasi-static estimate; without a bias it is second order (the 2f motion)
-        swing = max(2 * A * abs(x[lin_sys.iL]), 2 * abs(shift[lin_sys.iL]))
+        swing = max(2 * A * abs(x[lin_sys.iL]), 2 * abs(Y2[lin_sys.iL]), abs(shift[lin_sys.iL]))
         sc = sc.replace(analysis={"atol_stretch": max(0.1 * a.rtol * swing, 1e-15)})
     sim = Simulation(sc)
     system = sim.system
@@ -173,7 +181,7 @@ def periodic_steady_state(scene: Scene, f_Hz: float, outputs: list[str], start: 
     times = np.linspace(0.0, T, n + 1)
     y = operating_point(system, bias)
     if start == "linear":
-        y = y + Z.real + shift
+        y = y + Z.real + shift + Y2.real
     iL, sU = system.iL, system.sU
     means: list[float] = []
     history: list[np.ndarray] = [y.copy()]
