@@ -209,3 +209,32 @@ class ElectrodeLineBlock:
     def electrostatic_energy(self, u: np.ndarray, v: np.ndarray) -> float:
         """sum q_j**2 / 2 C_j = sum C0 u_j v_j / 2 [J]."""
         return float(np.sum(0.5 * self.C0 * u * v))
+
+    # -- SPICE (docs/spice.md) ------------------------------------------------------------------------
+    def spice(self, sub, lam, mech, sheet, lam0: float) -> tuple[list[str], object]:
+        """Write the line into PySpice SubCircuit ``sub``: behavioural charge-form capacitors (returned as raw
+        lines), link B sources, and the peak follower of the remembered maximum stretch. ``lam``, ``mech``
+        and ``sheet`` are symbolic (dynsim.spice.expr); returns the raw lines and <v**2> as a symbol."""
+        from ..spice.expr import Sym, num
+
+        N = self.N
+        lam_max = lam
+        if self.needs_step_hook:
+            sub.C("m", "m", sub.gnd, 1)
+            sub.BehavioralSource("m", sub.gnd, "m", current_expression=f"{num(PEAK_FOLLOWER_RATE)}*max(v(x)-v(m),0)")
+            lam_max = Sym(f"({num(lam0)}+v(m))")
+        C_seg = mech.capacitance(lam) / N
+        R_sq, _ = sheet(lam, lam_max)
+        R_line, _ = self.line.line_resistance(R_sq, 0.0, lam)
+        nodes = ["tab"] + [f"v{k}" for k in range(1, N + 1)]
+        raw = []
+        for k in range(1, N + 1):
+            raw.append(f"C{k} v{k} ret Q={{({C_seg})*v(v{k},ret)}}")
+            r_k = self.line.share[k - 1] * R_line
+            sub.BehavioralSource(f"l{k}", nodes[k - 1], nodes[k],
+                                 current_expression=f"v({nodes[k - 1]},{nodes[k]})/({r_k})")
+        mean_v2 = Sym("(" + "+".join(f"v(v{k},ret)*v(v{k},ret)" for k in range(1, N + 1)) + f")/{N}")
+        return raw, mean_v2
+
+
+PEAK_FOLLOWER_RATE = 1e8  # 1/s: the SPICE peak follower of the remembered maximum stretch

@@ -205,3 +205,45 @@ class MembraneBlock:
         for k, (mu, J, _) in enumerate(self.branches):
             U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
         return U
+
+    # -- SPICE (docs/spice.md) ------------------------------------------------------------------------
+    def spice(self, sub, lam, mean_v2, mech_sym, lam_t=None, lam_s=None) -> None:
+        """Write the force balance and the branches into PySpice SubCircuit ``sub`` as an analog computer,
+        in units of mu_a, from the same stresses as the residual evaluated on symbols (``mech_sym``: the
+        mechanics with a symbolic permittivity)."""
+        from ..spice.expr import Sym, num
+
+        lam0 = self.lam0
+        sym = MembraneBlock(mech_sym, lam0, self.branches, self.inertia, self.prescribed)
+        xis = [Sym(f"({num(lam0)}+v(xi{k}))") for k in range(self.K)]
+        s_load, s_e, s_el, s_k = sym.stresses(lam, xis, mean_v2)
+        s_branches = sum(s_k, 0.0)
+        mech = self.mech
+        if self.prescribed:
+            pts = " ".join(f"{num(t)} {num(v - lam0)}" for t, v in zip(lam_t, lam_s))
+            sub.V("x", "x", sub.gnd, f"DC 0 PWL({pts})" if len(lam_t) > 1 else "DC 0")
+            # the force the clamp exerts on the face W0 n H [N], as a voltage
+            react = (s_el + s_branches - s_e) * mech.face_area
+            sub.BehavioralSource("react", "react", sub.gnd, voltage_expression=str(react))
+        else:
+            F = s_load + s_e - s_el - s_branches
+            F_scaled = f"(({F})+v(force)/{num(mech.face_area)})/{num(mech.mu_a)}"
+            if self.inertia:
+                sub.C("w", "w", sub.gnd, mech.inertia / mech.mu_a)
+                if mech.c_d > 0:
+                    sub.R("d", "w", sub.gnd, mech.mu_a / mech.c_d)
+                sub.BehavioralSource("F", sub.gnd, "w", current_expression=F_scaled)
+                sub.C("x", "x", sub.gnd, 1)
+                sub.BehavioralSource("x", sub.gnd, "x", current_expression="v(w)")
+            else:
+                if self.damped:
+                    sub.C("x", "x", sub.gnd, mech.c_d / mech.mu_a)
+                sub.BehavioralSource("F", sub.gnd, "x", current_expression=F_scaled)
+            sub.R("leak", "x", sub.gnd, LEAK_OHM)
+        for k, (mu, J, eta) in enumerate(self.branches):
+            sub.C(f"xi{k}", f"xi{k}", sub.gnd, 1)
+            flow = con.branch_flow_rate(mech.mode, lam, xis[k], mu, J, eta)
+            sub.BehavioralSource(f"xi{k}", sub.gnd, f"xi{k}", current_expression=str(flow))
+
+
+LEAK_OHM = 1e12  # on the SPICE stretch node: a unique .op, with a 1e12 s time constant

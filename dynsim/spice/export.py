@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 from PySpice.Spice.Netlist import Circuit, SubCircuit
 
-from .. import constitutive as con
 from ..blocks.drive import Waveform
 from ..errors import SpiceError
 from ..mechanics import EPS0
@@ -41,8 +40,6 @@ from ..scene import Scene
 from ..system import DeaSystem
 from .expr import Sym, num
 
-PEAK_FOLLOWER_RATE = 1e8  # 1/s
-LEAK_OHM = 1e12
 
 
 @dataclass
@@ -82,64 +79,15 @@ def actuator_subckt(system: DeaSystem) -> SubCircuit:
                      epsr=_par(scene.elastomer.relative_permittivity))
     mech = dataclasses.replace(system.mech, eps=EPS0 * Sym("epsr"))
     sheet = dataclasses.replace(system.sheet, R_sq0=Sym("rsq"))
-    N, lam0 = system.N, system.lam0
+    lam0 = system.lam0
     # the stretch in expressions is lam0 + v(x), never v(lam): with 'uic' every node starts at 0 V, and
     # a stretch of 0 in the first Newton iterate would divide by zero
     lam = Sym(f"({num(lam0)}+v(x))")
-    raw: list[str] = []
-
-    # -- stretch and its memory -------------------------------------------------------------------------
     sub.BehavioralSource("lam", "lam", sub.gnd, voltage_expression=f"{num(lam0)}+v(x)")
-    lam_max = lam
-    if system.needs_step_hook:
-        sub.C("m", "m", sub.gnd, 1)
-        sub.BehavioralSource("m", sub.gnd, "m", current_expression=f"{num(PEAK_FOLLOWER_RATE)}*max(v(x)-v(m),0)")
-        lam_max = Sym(f"({num(lam0)}+v(m))")
-
-    # -- electrode line (MODEL.md sections 5-6) -----------------------------------------------------------
-    C_seg = mech.capacitance(lam) / N
-    R_sq, _ = sheet(lam, lam_max)
-    R_line, _ = system.line.line_resistance(R_sq, 0.0, lam)
-    nodes = ["tab"] + [f"v{k}" for k in range(1, N + 1)]
-    for k in range(1, N + 1):
-        raw.append(f"C{k} v{k} ret Q={{({C_seg})*v(v{k},ret)}}")
-        r_k = system.line.share[k - 1] * R_line
-        sub.BehavioralSource(f"l{k}", nodes[k - 1], nodes[k], current_expression=f"v({nodes[k - 1]},{nodes[k]})/({r_k})")
-
-    # -- force balance (MODEL.md section 4), in units of mu_a ---------------------------------------------
-    mean_v2 = Sym("(" + "+".join(f"v(v{k},ret)*v(v{k},ret)" for k in range(1, N + 1)) + f")/{N}")
-    xis = [Sym(f"({num(lam0)}+v(xi{k}))") for k in range(system.K)]
-    s_e = mech.maxwell_coefficient(lam) * mean_v2
-    s_branches = sum((con.branch_stress(mech.mode, lam, xis[k], mu, J) for k, (mu, J, _) in enumerate(system.branches)),
-                     0.0)
-    if system.prescribed:
-        lam_t, lam_s = system._lam_t, system._lam_s
-        pts = " ".join(f"{num(t)} {num(v - lam0)}" for t, v in zip(lam_t, lam_s))
-        sub.V("x", "x", sub.gnd, f"DC 0 PWL({pts})" if len(lam_t) > 1 else "DC 0")
-        # the force the clamp exerts on the face W0 n H [N], as a voltage
-        react = (mech.elastic_stress(lam) + s_branches - s_e) * mech.face_area
-        sub.BehavioralSource("react", "react", sub.gnd, voltage_expression=str(react))
-    else:
-        F = mech.load_stress(lam) + s_e - mech.elastic_stress(lam) - s_branches
-        F_scaled = f"(({F})+v(force)/{num(mech.face_area)})/{num(mech.mu_a)}"
-        if system.inertia:
-            sub.C("w", "w", sub.gnd, mech.inertia / mech.mu_a)
-            if mech.c_d > 0:
-                sub.R("d", "w", sub.gnd, mech.mu_a / mech.c_d)
-            sub.BehavioralSource("F", sub.gnd, "w", current_expression=F_scaled)
-            sub.C("x", "x", sub.gnd, 1)
-            sub.BehavioralSource("x", sub.gnd, "x", current_expression="v(w)")
-        else:
-            if system.damped:
-                sub.C("x", "x", sub.gnd, mech.c_d / mech.mu_a)
-            sub.BehavioralSource("F", sub.gnd, "x", current_expression=F_scaled)
-        sub.R("leak", "x", sub.gnd, LEAK_OHM)
-
-    # -- viscous branches (MODEL.md section 3) -----------------------------------------------------------
-    for k, (mu, J, eta) in enumerate(system.branches):
-        sub.C(f"xi{k}", f"xi{k}", sub.gnd, 1)
-        flow = con.branch_flow_rate(mech.mode, lam, xis[k], mu, J, eta)
-        sub.BehavioralSource(f"xi{k}", sub.gnd, f"xi{k}", current_expression=str(flow))
+    # each block writes itself (the same physics as the residual, evaluated on symbols)
+    raw, mean_v2 = system.electrode.spice(sub, lam, mech, sheet, lam0)
+    system.membrane.spice(sub, lam, mean_v2, mech,
+                          *((system._lam_t, system._lam_s) if system.prescribed else (None, None)))
     sub.raw_spice = "\n".join(raw)
     return sub
 
