@@ -75,8 +75,8 @@ def actuator_subckt(system: DeaSystem) -> SubCircuit:
     """The actuator of ``system`` as a PySpice SubCircuit (pins ``tab ret lam force``)."""
     scene = system.scene
     _check_expressible(scene)
-    sub = SubCircuit(subckt_name(scene), "tab", "ret", "lam", "force", rsq=_par(system.sheet.R_sq0),
-                     epsr=_par(scene.elastomer.relative_permittivity))
+    sub = SubCircuit(subckt_name(scene), "tab", "ret", "lam", "force", rsq=float(system.sheet.R_sq0),
+                     epsr=float(scene.elastomer.relative_permittivity))
     mech = dataclasses.replace(system.mech, eps=EPS0 * Sym("epsr"))
     sheet = dataclasses.replace(system.sheet, R_sq0=Sym("rsq"))
     lam0 = system.lam0
@@ -90,10 +90,6 @@ def actuator_subckt(system: DeaSystem) -> SubCircuit:
                           *((system._lam_t, system._lam_s) if system.prescribed else (None, None)))
     sub.raw_spice = "\n".join(raw)
     return sub
-
-
-def _par(x) -> float:
-    return float(x)
 
 
 def _source_spec(scene: Scene, t_end: float) -> str:
@@ -157,14 +153,6 @@ def small_signal_deck(system: DeaSystem, f_start: float, f_stop: float, points_p
     c = _driven_circuit(system, system.scene.analysis.t_end_s, ac=True)
     c.raw_spice = f".ac dec {points_per_decade} {num(f_start)} {num(f_stop)}"
     return str(c)
-
-
-def is_exportable(scene: Scene) -> bool:
-    try:
-        _check_expressible(scene)
-    except SpiceError:
-        return False
-    return True
 
 
 def export_netlist(scene: Scene, settings: SpiceSettings | None = None) -> str:

@@ -116,7 +116,3 @@ def maximum(a, b):
     if isinstance(a, Sym) or isinstance(b, Sym):
         return Sym(f"max({_s(a)},{_s(b)})")
     return max(a, b)
-
-
-def is_symbolic(*xs) -> bool:
-    return any(isinstance(x, Sym) for x in xs)
