@@ -3,11 +3,15 @@
     .venv/bin/python benchmarks/bench_transient.py                 # N = 64 and 512, scaling to 4096
     .venv/bin/python benchmarks/bench_transient.py --N 64 --quick  # a smaller sweep
 
-Both integrate the same equations: scipy gets ``DeaSystem.rhs`` (the film has inertia, so the DAE is an
-ODE with M = I) and its analytic Jacobian (sparse for BDF and Radau, dense for LSODA), and the same
-per-state absolute tolerances as dynsim at each rtol. Errors are measured on 2001 uniform samples against a
-dynsim run at rtol 1e-11, which is itself checked against Radau at rtol 1e-10. Times are medians of
-repeats on a shared, noisy machine; compare the ratios. Results go to benchmarks/RESULTS.md.
+Both integrate the same equations with the same code: scipy gets ``DeaSystem.rhs`` (the compiled rows of
+dynsim.kernel; the film has inertia, so the DAE is an ODE with M = I) and its analytic Jacobian (sparse for
+BDF and Radau, dense for LSODA), and the same per-state absolute tolerances as dynsim at each rtol. Both
+report the terminal current as the rate of the total charge, C0 sum du_j/dt: dynsim from IDA's interpolated
+derivative, scipy from the derivative of its dense output (a central difference of the interpolant, 1 ns;
+50-250x more accurate than the link current (v_s - v_1) / (R_s + r_1) for every method). Errors are measured
+on 2001 uniform samples against a dynsim run at rtol 1e-11, which is itself checked against Radau at rtol
+1e-10. Times are medians of repeats on a shared, noisy machine; compare the ratios. Results go to
+benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -58,16 +62,23 @@ def scipy_solver(sim: Simulation, method: str, rtol: float):
         return s.jacobian_dense(t, y)
 
     def run():
-        return solve_ivp(s.rhs, (0.0, t_end), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                         jac=jac_dense if method == "LSODA" else jac_sparse)
+        sol = solve_ivp(s.rhs, (0.0, t_end), y0, method=method, rtol=rtol, atol=atol, dense_output=True,
+                        jac=jac_dense if method == "LSODA" else jac_sparse)
+        if not sol.success:
+            return sol, None, None
+        d = 1e-9  # derivative of the dense output's local polynomial
+        lo, hi = np.maximum(t_eval - d, 0.0), np.minimum(t_eval + d, t_end)
+        Yp = ((sol.sol(hi) - sol.sol(lo)) / (hi - lo)).T
+        return sol, sol.sol(t_eval).T, Yp
 
     return run
 
 
-def scipy_outputs(sim, sol):
-    fake = Solution(sol.t, sol.y.T, np.zeros_like(sol.y.T), np.full(len(sol.t), sim.system.lam0))
+def scipy_outputs(sim, Y, Yp):
+    t = np.linspace(0.0, sim.scene.analysis.t_end_s, GRID)
+    fake = Solution(t, Y, Yp, np.full(len(t), sim.system.lam0))
     res = TransientResult(sim.system, fake, sim.plan)
-    return res._evaluate(sol.t, sol.y.T, fake.lam_max, NAMES)
+    return res._evaluate(t, Y, fake.lam_max, NAMES, Yp)
 
 
 def errors(d, ref):
@@ -81,7 +92,7 @@ def errors(d, ref):
 def sweep(N, repeats, quick, budget_s):
     ref_sim, ref_run = dynsim_run(N, 1e-11)
     ref = outputs_on_grid_dynsim(ref_run())
-    radau_ref = scipy_outputs(ref_sim, scipy_solver(ref_sim, "Radau", 1e-10)())
+    radau_ref = scipy_outputs(ref_sim, *scipy_solver(ref_sim, "Radau", 1e-10)()[1:])
     ref_check = errors(radau_ref, ref)
     rows = []
     rtols = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-3, 1e-5, 1e-7]
@@ -94,13 +105,13 @@ def sweep(N, repeats, quick, budget_s):
         for rtol in ([1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]):
             run = scipy_solver(sim, method, rtol)
             t0 = time.perf_counter()
-            sol = run()
+            sol, Y, Yp = run()
             first = time.perf_counter() - t0
             if not sol.success:
                 rows.append((f"scipy {method}", rtol, float("nan"), float("nan"), float("nan"), 0))
                 continue
             t = first if first > budget_s / 4 else timed(run, repeats)[0]
-            rows.append((f"scipy {method}", rtol, t, *errors(scipy_outputs(sim, sol), ref), len(sol.t)))
+            rows.append((f"scipy {method}", rtol, t, *errors(scipy_outputs(sim, Y, Yp), ref), len(sol.t)))
             if first > budget_s:
                 break
     return rows, ref_check
@@ -175,7 +186,7 @@ def main(argv=None):
         lines += [f"### N = {N}", "",
                   f"Reference check: Radau at rtol 1e-10 differs from the reference by {check[0]:.1e} (stretch) "
                   f"and {check[1]:.1e} (current).", "",
-                  "| solver | rtol | time [s] | stretch error | current error | step attempts (dynsim) / samples |",
+                  "| solver | rtol | time [s] | stretch error | current error | step attempts (dynsim) / steps (scipy) |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {r[0]} | {r[1]:.0e} | {r[2]:.4f} | {r[3]:.2e} | {r[4]:.2e} | {r[5]} |" for r in rows]
         lines += ["", "Speed-up at equal error: log-log interpolation of each solver's time against its error; where even "

@@ -64,7 +64,8 @@ class TransientResult:
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._cache:
-            self._cache.update(self._evaluate(self.solution.t, self.solution.y, self.solution.lam_max, [name]))
+            sol = self.solution
+            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, [name], sol.yp))
         return self._cache[name]
 
     def segment_voltages_V(self) -> np.ndarray:
@@ -78,7 +79,13 @@ class TransientResult:
         return [*OUTPUTS, *(f"viscous_stretch_{k}" for k in range(self.system.K))]
 
     # -- evaluation ---------------------------------------------------------------------------------------
-    def _evaluate(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, names: list[str]) -> dict:
+    def _evaluate(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, names: list[str],
+                  Yp: np.ndarray | None = None) -> dict:
+        """Outputs ``names`` at the states ``Y`` (rows) with derivatives ``Yp``: the terminal current is the
+        rate of the total charge, ``C0 sum_j du_j/dt`` (Kirchhoff at the tab). It equals the link current
+        ``(v_s - v_1) / (R_s + r_1)`` of the residual, but that is a small difference of kilovolt nodes: its
+        error is the segment voltage's over the feed resistance, 20-100x larger than that of IDA's
+        interpolated derivative (benchmarks/RESULTS.md). Without ``Yp`` the link current is used."""
         sysm, mech = self.system, self.system.mech
         unknown = [n for n in names if n not in self.available()]
         if unknown:
@@ -118,8 +125,10 @@ class TransientResult:
                     out[n][j] = vals[n]
         finally:
             sysm.lam_max = saved
-        if "stretch_rate_per_s" in names and np.isnan(out["stretch_rate_per_s"]).any():
-            out["stretch_rate_per_s"] = self.solution.yp[:, sysm.iL]  # algebraic stretch: IDA's y'
+        if "stretch_rate_per_s" in names and np.isnan(out["stretch_rate_per_s"]).any() and Yp is not None:
+            out["stretch_rate_per_s"] = Yp[:, sysm.iL]  # algebraic stretch: IDA's y'
+        if "current_A" in names and Yp is not None:
+            out["current_A"] = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
 
         return out
 

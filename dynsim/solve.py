@@ -3,7 +3,8 @@
 - The integration restarts at every drive (and prescribed-stretch) breakpoint: IDA's error control assumes a
   smooth residual inside each segment.
 - The solution is returned at the output times, interpolated by IDA itself (its interpolant has the order
-  of its steps; a cubic Hermite through the steps was 10x less accurate in the current). When the electrode
+  of its steps; a cubic Hermite through the steps was 10x less accurate in the current, and storing the
+  steps for a quintic Hermite of ours was slower through scikit-sundae). When the electrode
   remembers its maximum stretch, the integration steps one internal step at a time in Python so that the
   memory is updated after each accepted step (and the steps are counted); otherwise IDA's own loop runs.
 - Tolerances come from accuracy targets on named outputs (``Tolerances``), per state.
@@ -135,15 +136,14 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     mass = system.mass
 
-    rhs = system.rhs
+    residual = system.residual_function()
     last_t = [np.nan, 0]  # distinct residual times = step attempts (scikit-sundae exposes no step counter)
 
     def resfn(t, y, yp, res):
         if t != last_t[0]:
             last_t[0] = t
             last_t[1] += 1
-        np.multiply(mass, yp, out=res)
-        res -= rhs(t, y)
+        residual(t, y, yp, res)
 
     jacfn, extra = _jacfn_factory(system, storage)
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=100000,

@@ -19,6 +19,10 @@ Each block owns its states, rows, Jacobian entries, events and energy terms: the
 stretch and viscous stretches (membrane), the segment voltages ``v_j = u_j c(lam0)/c(lam)``, link
 resistances and currents (line, with the port current ``i0`` into the first segment), and the stresses.
 The system assembles the layout, the Jacobian pattern, the events and the energy ledger.
+
+The solver evaluates the rows and the Jacobian through :mod:`dynsim.kernel`, one compiled call of the same
+equations (``rhs``, ``jac_values``, ``residual``); ``rhs_blocks`` and ``jac_values_blocks`` evaluate them
+block by block, the specification that the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernel
 from .blocks.drive import SourcePort, Waveform
 from .blocks.electrode import ElectrodeLineBlock, LineGeometry, SheetResistance
 from .blocks.membrane import MembraneBlock
@@ -118,6 +123,8 @@ class DeaSystem:
         self.mass = np.array(lay.differential, dtype=float)
         self.algebraic_idx = [i for i, d in enumerate(lay.differential) if not d]
         self._build_pattern()
+        assert self.sU.start == 0  # the kernel reads the charges from y[0:N]
+        self._P, self._B, self._S = kernel.pack(self)
 
     @classmethod
     def from_scene(cls, scene: Scene, segments: int | None = None, lumped: bool | None = None,
@@ -189,8 +196,37 @@ class DeaSystem:
         return self.membrane.force_partials(lam, xi, el, self.N)
 
     # -- f(t, y) ------------------------------------------------------------------------------------------
+    def _time_inputs(self, t: float) -> tuple[float, float, float]:
+        """(v_s, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel."""
+        if self.prescribed:
+            lam_p, rate = self.prescribed_stretch(t)
+            return self.waveform(t), float(lam_p[0]), float(rate[0])
+        return self.waveform(t), 0.0, 0.0
+
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """f(t, y) of ``M y' = f``: every block writes its own rows."""
+        """f(t, y) of ``M y' = f`` (compiled, :mod:`dynsim.kernel`)."""
+        f = np.empty(self.n)
+        kernel.rows(t, y, *self._time_inputs(t), self.lam_max, self._P, self._B, f)
+        return f
+
+    def residual(self, t: float, y: np.ndarray, yp: np.ndarray, res: np.ndarray) -> None:
+        """IDA's residual ``M yp - f(t, y)`` into ``res`` (compiled)."""
+        kernel.residual(t, y, yp, self.mass, *self._time_inputs(t), self.lam_max, self._P, self._B, res)
+
+    def residual_function(self):
+        """:meth:`residual` as a closure over its constants: IDA calls it ~10^3-10^4 times per run and every
+        attribute look-up is ~5 % of a call."""
+        if self.prescribed:
+            return self.residual
+        res_k, mass, P, B, vs, el = kernel.residual, self.mass, self._P, self._B, self.waveform, self.electrode
+
+        def residual(t, y, yp, res):
+            res_k(t, y, yp, mass, vs(t), 0.0, 0.0, el.lam_max, P, B, res)
+
+        return residual
+
+    def rhs_blocks(self, t: float, y: np.ndarray) -> np.ndarray:
+        """f(t, y) with every block writing its own rows: the specification of :meth:`rhs`."""
         ctx = self.context(t, y)
         f = np.empty(self.n)
         self.membrane.rhs(t, ctx, f)
@@ -216,7 +252,13 @@ class DeaSystem:
         self.electrode.bind(self._slot, self.iL)
 
     def jac_values(self, t: float, y: np.ndarray) -> np.ndarray:
-        """df/dy at the pattern entries (ledger rows are left out: they never feed back)."""
+        """df/dy at the pattern entries (compiled; ledger rows are left out: they never feed back)."""
+        vals = np.empty(len(self.pat_rows))
+        kernel.jacobian(t, y, self.waveform(t), self.lam_max, self._P, self._B, self._S, vals)
+        return vals
+
+    def jac_values_blocks(self, t: float, y: np.ndarray) -> np.ndarray:
+        """df/dy from the blocks' own Jacobian entries: the specification of :meth:`jac_values`."""
         ctx = self.context(t, y)
         vals = np.zeros(len(self.pat_rows))
         self.membrane.jac(ctx, vals, self.N)

@@ -1,0 +1,366 @@
+"""The compiled rows and Jacobian of the assembled DAE: the hot path of every transient.
+
+IDA calls the residual 10^3-10^4 times per run. The blocks (:mod:`dynsim.blocks`) state the equations
+readably, evaluate them on symbols for the SPICE export and compute the outputs, but one evaluation through
+them costs ~18 us of Python at N = 64; this module evaluates the same rows (MODEL.md sections 2-7 and 9:
+membrane, electrode line, drive port, ledger rates) and the same Jacobian entries in one compiled call of
+~1-2 us. ``tests/test_kernel.py`` checks kernel against blocks, row by row and entry by entry, in every
+configuration the blocks support; the blocks stay the specification.
+
+Everything scene-dependent is packed once into a float array ``P`` (indices below), the branches into a
+``(K, 3)`` array of ``(mu_k, J_k, eta_k)`` and the Jacobian slots into an int array. What depends on time in
+Python (the drive waveform, a prescribed stretch history) and the electrode's remembered maximum stretch
+are passed per call as scalars.
+
+The kernel has one compiled function per block, mirroring :mod:`dynsim.blocks`: the port current, the
+line's rows and entries, the membrane's, and the ledger rates; ``rows`` and ``jacobian`` assemble them. A
+new block (a switching drive with states of its own) adds its functions here, its flag in ``P`` and its
+configurations to ``tests/test_kernel.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# -- indices into P ---------------------------------------------------------------------------------------
+(M_MULT, LAM0, C0_FACTOR, C0_SEG, N_SEG, I_L, I_W, I_X, I_Q, K_BR,
+ MU_A, JM_A, TP_RATIO, MU_P, S_DEAD, SIGMA_TRUE, K_SPRING_L0_FACE, LAM_SPRING,
+ E_COEF, INERTIA, C_D, PRESCRIBED, HAS_INERTIA, DAMPED,
+ LAW_PERC, R_SQ0, D_RATIO, T_EXP, MEMORY, AREA_DEP, K_LINE, SHARE0,
+ R_S, I_LIM, LEDGER, VOLUME) = range(36)
+N_PARAMS = 36
+
+# -- indices into the Jacobian slot array (-1: entry absent in this configuration) -------------------------
+(S_L_W, S_W_L, S_W_W, S_L_L) = range(4)
+# then K entries each: F row / x_k column, x_k row / L column, x_k row / x_k column
+
+
+def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(P, branches, slots) of a :class:`~dynsim.system.DeaSystem` (plain arrays: they pickle)."""
+    mech, sheet, line, port, mb = system.mech, system.sheet, system.line, system.port, system.membrane
+    m = mech.mode.multiplicity
+    P = np.zeros(N_PARAMS)
+    P[M_MULT] = m
+    P[LAM0], P[C0_FACTOR], P[C0_SEG], P[N_SEG] = system.lam0, system.c0, system.C0, system.N
+    P[I_L] = system.iL
+    P[I_W] = -1 if system.iW is None else system.iW
+    P[I_X], P[K_BR] = system.sX.start, system.K
+    P[I_Q] = system.sQ.start if system.ledger else -1
+    P[MU_A], P[JM_A] = mech.mu_a, mech.Jm_a
+    P[TP_RATIO], P[MU_P] = mech.t_p_total / (mech.n * mech.H), mech.mu_p
+    P[S_DEAD], P[SIGMA_TRUE] = mech.s_dead, mech.sigma_true
+    P[K_SPRING_L0_FACE], P[LAM_SPRING] = mech.k_spring * mech.L0 / mech.face_area, mech.lam_spring
+    P[E_COEF] = mech.kappa_c * mech.eps / (2.0 * m * mech.H**2)  # e(lam) = E_COEF c'(lam)
+    P[INERTIA], P[C_D] = mech.inertia, mech.c_d
+    P[PRESCRIBED], P[HAS_INERTIA], P[DAMPED] = mb.prescribed, mb.inertia, mb.damped
+    P[LAW_PERC] = sheet.law == "percolation" and sheet.R_sq0 > 0.0
+    P[R_SQ0], P[D_RATIO], P[T_EXP], P[MEMORY] = sheet.R_sq0, sheet.D, sheet.t, sheet.memory
+    P[AREA_DEP] = mech.mode.area_stretch(sheet.lam_dep)
+    P[K_LINE] = 2.0 * line.L0 / (line.W0 * line.n)
+    P[SHARE0] = line.share[0]
+    P[R_S], P[I_LIM] = port.R_s, port.I_lim or 0.0
+    P[LEDGER], P[VOLUME] = system.ledger, mech.volume
+    branches = np.array(system.branches, dtype=float).reshape(system.K, 3)
+
+    slot = system._slot
+    L, W, F = system.iL, system.iW, (system.iW if mb.inertia else system.iL)
+    X = range(system.sX.start, system.sX.stop)
+    scalar = [slot.get((L, W), -1), slot.get((W, L), -1), slot.get((W, W), -1), slot.get((L, L), -1)]
+    scalar += [slot.get((F, x), -1) for x in X] + [slot[(x, L)] for x in X] + [slot[(x, x)] for x in X]
+    el = system.electrode
+    slots = np.concatenate([np.array(scalar, dtype=np.int64), mb._ix_F_U.astype(np.int64),
+                            el._ix_U_L.astype(np.int64), el._ix_U_U.astype(np.int64),
+                            el._ix_U_lo.astype(np.int64), el._ix_U_up.astype(np.int64)])
+    return P, branches, slots
+
+
+# -- mode kinematics (dynsim.kinematics) and Gent springs (dynsim.constitutive) ----------------------------
+@njit(cache=True, inline="always")
+def _I1(m, lam):
+    return 2.0 * lam * lam + lam**-4 if m == 2 else lam * lam + 1.0 + lam**-2
+
+
+@njit(cache=True, inline="always")
+def _dI1(m, lam):
+    return 4.0 * lam - 4.0 * lam**-5 if m == 2 else 2.0 * lam - 2.0 * lam**-3
+
+
+@njit(cache=True, inline="always")
+def _d2I1(m, lam):
+    return 4.0 + 20.0 * lam**-6 if m == 2 else 2.0 + 6.0 * lam**-4
+
+
+@njit(cache=True, inline="always")
+def _cap(m, lam):
+    return lam**4 if m == 2 else lam * lam
+
+
+@njit(cache=True, inline="always")
+def _dcap(m, lam):
+    return 4.0 * lam**3 if m == 2 else 2.0 * lam
+
+
+@njit(cache=True, inline="always")
+def _d2cap(m, lam):
+    return 12.0 * lam * lam if m == 2 else 2.0
+
+
+@njit(cache=True, inline="always")
+def _dW(I1, mu, Jm):
+    return 0.5 * mu / (1.0 - (I1 - 3.0) / Jm)  # Jm = inf: neo-Hookean
+
+
+@njit(cache=True, inline="always")
+def _d2W(I1, mu, Jm):
+    g = 1.0 - (I1 - 3.0) / Jm
+    return 0.5 * mu / (Jm * g * g)
+
+
+@njit(cache=True, inline="always")
+def _stress(m, lam, mu, Jm):
+    """Nominal stress (1/m) dW/dlam [Pa] (MODEL.md section 2)."""
+    return _dW(_I1(m, lam), mu, Jm) * _dI1(m, lam) / m
+
+
+@njit(cache=True, inline="always")
+def _stiffness(m, lam, mu, Jm):
+    I1, d = _I1(m, lam), _dI1(m, lam)
+    return (_d2W(I1, mu, Jm) * d * d + _dW(I1, mu, Jm) * _d2I1(m, lam)) / m
+
+
+@njit(cache=True, inline="always")
+def _sheet(P, lam, lam_max):
+    """(R_sq, dR_sq/dlam) of the percolation law with memory (MODEL.md section 5), or the constant law."""
+    if P[LAW_PERC] == 0.0:
+        return P[R_SQ0], 0.0
+    m, D = P[M_MULT], P[D_RATIO]
+    A_rel = (lam * lam if m == 2 else lam) / P[AREA_DEP]
+    dA_rel = (2.0 * lam if m == 2 else 1.0) / P[AREA_DEP]
+    X = D / A_rel
+    dX = -D * dA_rel / (A_rel * A_rel)
+    if P[MEMORY] != 0.0 and lam < lam_max:
+        X -= lam_max / lam
+        dX += lam_max / (lam * lam)
+    else:
+        X -= 1.0
+    X = max(X, 1e-12 * (D - 1.0))  # past the threshold only within a Newton iterate: keep R finite
+    R = P[R_SQ0] * ((D - 1.0) / X) ** P[T_EXP]
+    return R, -P[T_EXP] * R * dX / X
+
+
+# -- the drive port (blocks.drive.SourcePort) -----------------------------------------------------------
+@njit(cache=True, inline="always")
+def _port_current(P, vs, v1, r1):
+    """(i0, di0/dv1, di0/dr1) into the first segment through R_s + r1, with the smooth current limit."""
+    R = P[R_S] + r1
+    i_lin = (vs - v1) / R
+    di_dv, di_dr = -1.0 / R, -i_lin / R
+    if P[I_LIM] <= 0.0:
+        return i_lin, di_dv, di_dr
+    root = math.sqrt(1.0 + (i_lin / P[I_LIM]) ** 2)
+    g = 1.0 / root**3  # d i0 / d i_lin
+    return i_lin / root, g * di_dv, g * di_dr
+
+
+# -- the electrode line (blocks.electrode.ElectrodeLineBlock) -------------------------------------------
+@njit(cache=True, inline="always")
+def _line_resistance(P, lam, lam_max):
+    """(R_line, dR_line/dlam) [ohm]: both electrodes, layers in parallel (section 6)."""
+    R_sq, dR_sq = _sheet(P, lam, max(lam_max, lam))
+    shape, dshape = (1.0, 0.0) if P[M_MULT] == 2 else (lam, 1.0)
+    return P[K_LINE] * R_sq * shape, P[K_LINE] * (dR_sq * shape + R_sq * dshape)
+
+
+@njit(cache=True)
+def _line_rows(P, y, lam, lam_max, vs, f):
+    """Charge balances of the segments into f[0:N]; returns (i0, v1, r1, sum v_j**2, electrode dissipation)."""
+    N = int(P[N_SEG])
+    a = P[C0_FACTOR] / _cap(P[M_MULT], lam)
+    R_line, _ = _line_resistance(P, lam, lam_max)
+    r1 = P[SHARE0] * R_line
+    v1 = y[0] * a
+    i0, _, _ = _port_current(P, vs, v1, r1)
+    inv_C0 = 1.0 / P[C0_SEG]
+    g = N / R_line if N > 1 else 0.0  # conductance of links 2..N
+    i_in, v_prev, sum_v2, d_el = i0, v1, v1 * v1, r1 * i0 * i0
+    for j in range(N - 1):
+        v_next = y[j + 1] * a
+        i_out = (v_prev - v_next) * g
+        f[j] = (i_in - i_out) * inv_C0
+        d_el += i_out * i_out / g
+        i_in, v_prev = i_out, v_next
+        sum_v2 += v_next * v_next
+    f[N - 1] = i_in * inv_C0
+    return i0, v1, r1, sum_v2, d_el
+
+
+@njit(cache=True)
+def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
+    """The line's entries (d/du, d/dlam of the charge balances); returns (sum v**2, sum v dv/dlam, dv/du)."""
+    N, m = int(P[N_SEG]), P[M_MULT]
+    c, dc = _cap(m, lam), _dcap(m, lam)
+    a = P[C0_FACTOR] / c
+    R_line, dR_line = _line_resistance(P, lam, lam_max)
+    v1 = y[0] * a
+    _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
+    inv_C0 = 1.0 / P[C0_SEG]
+    n_mem = 4 + 3 * int(P[K_BR])
+    sUL, sUU, sUlo, sUup = n_mem + N, n_mem + 2 * N, n_mem + 3 * N, n_mem + 4 * N - 1
+    g = a * N / R_line if N > 1 else 0.0  # link conductance times dv/du (links 2..N)
+    dv_prev = -v1 * dc / c
+    dI_in = di_dv * dv_prev + di_dr * P[SHARE0] * dR_line
+    v_prev = v1
+    sum_v2, sum_v_dv = v1 * v1, v1 * dv_prev
+    for j in range(N):
+        dI_out, v_next, dv_next = 0.0, 0.0, 0.0
+        if j < N - 1:
+            v_next = y[j + 1] * a
+            dv_next = -v_next * dc / c
+            I_out = (v_prev - v_next) * N / R_line
+            dI_out = (dv_prev - dv_next) * N / R_line - I_out * dR_line / R_line
+        vals[S[sUL + j]] = (dI_in - dI_out) * inv_C0
+        d_in = di_dv * a if j == 0 else -g
+        d_out = g if j < N - 1 else 0.0
+        vals[S[sUU + j]] = (d_in - d_out) * inv_C0
+        if j > 0:
+            vals[S[sUlo + j - 1]] = g * inv_C0
+        if j < N - 1:
+            vals[S[sUup + j]] = g * inv_C0
+            v_prev, dv_prev, dI_in = v_next, dv_next, dI_out
+            sum_v2 += v_next * v_next
+            sum_v_dv += v_next * dv_next
+    return sum_v2, sum_v_dv, a
+
+
+# -- the membrane (blocks.membrane.MembraneBlock) -------------------------------------------------------
+@njit(cache=True)
+def _membrane_rows(P, B, y, lam, sum_v2, lam_p, f):
+    """Force balance and flow rules into f; returns (F, s_e, s_el, sum s_k, viscous dissipation, w)."""
+    m, N = P[M_MULT], P[N_SEG]
+    iL, iX, K = int(P[I_L]), int(P[I_X]), int(P[K_BR])
+    s_e = P[E_COEF] * _dcap(m, lam) * sum_v2 / N
+    s_el = _stress(m, lam, P[MU_A], P[JM_A]) + P[TP_RATIO] * _stress(m, lam, P[MU_P], math.inf)
+    c_dash = 12.0 if m == 2 else 4.0
+    s_br, d_visc = 0.0, 0.0
+    for k in range(K):
+        mu, Jm, eta = B[k, 0], B[k, 1], B[k, 2]
+        xi = y[iX + k] + P[LAM0]
+        le = lam / xi
+        dW_dI1e = _dW(_I1(m, le), mu, Jm)
+        s_br += dW_dI1e * _dI1(m, le) / m / xi
+        rate = xi * le * dW_dI1e * _dI1(m, le) / (c_dash * eta)
+        f[iX + k] = rate
+        d_visc += P[VOLUME] * c_dash * eta * (rate / xi) ** 2
+    prescribed = P[PRESCRIBED] != 0.0
+    s_load = 0.0
+    if not prescribed:
+        s_load = P[S_DEAD] + P[SIGMA_TRUE] * (1.0 + P[TP_RATIO]) / lam - P[K_SPRING_L0_FACE] * (lam - P[LAM_SPRING])
+    F = s_load + s_e - s_el - s_br
+    w = 0.0
+    if prescribed:
+        f[iL] = lam_p - lam
+    elif P[HAS_INERTIA] != 0.0:
+        iW = int(P[I_W])
+        w = y[iW]
+        f[iL] = w
+        f[iW] = (F - P[C_D] * w) / P[INERTIA]
+    elif P[DAMPED] != 0.0:
+        f[iL] = F / P[C_D]
+    else:
+        f[iL] = F / P[MU_A]  # algebraic: the force balance in units of mu_a
+    return F, s_e, s_el, s_br, d_visc, w
+
+
+@njit(cache=True)
+def _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals):
+    """The membrane's entries: the force row (dense in the charges) and the flow rules."""
+    m, N = P[M_MULT], int(P[N_SEG])
+    iX, K = int(P[I_X]), int(P[K_BR])
+    prescribed = P[PRESCRIBED] != 0.0
+    e, de = P[E_COEF] * _dcap(m, lam), P[E_COEF] * _d2cap(m, lam)
+    dF_dlam = de * sum_v2 / N + 2.0 * e * sum_v_dv / N
+    dF_dlam -= _stiffness(m, lam, P[MU_A], P[JM_A]) + P[TP_RATIO] * _stiffness(m, lam, P[MU_P], math.inf)
+    if not prescribed:
+        dF_dlam += -P[SIGMA_TRUE] * (1.0 + P[TP_RATIO]) / (lam * lam) - P[K_SPRING_L0_FACE]
+    c_dash = 12.0 if m == 2 else 4.0
+    if prescribed:
+        scale = 0.0
+    elif P[HAS_INERTIA] != 0.0:
+        scale = 1.0 / P[INERTIA]
+    elif P[DAMPED] != 0.0:
+        scale = 1.0 / P[C_D]
+    else:
+        scale = 1.0 / P[MU_A]
+    for k in range(K):
+        mu, Jm, eta = B[k, 0], B[k, 1], B[k, 2]
+        xi = y[iX + k] + P[LAM0]
+        le = lam / xi
+        stiff = _stiffness(m, le, mu, Jm)
+        dF_dlam -= stiff / (xi * xi)
+        if not prescribed:
+            vals[S[4 + k]] = (stiff * lam / xi**3 + _stress(m, le, mu, Jm) / (xi * xi)) * scale
+        I1e, dI1e = _I1(m, le), _dI1(m, le)
+        dW1 = _dW(I1e, mu, Jm)
+        drive = le * dW1 * dI1e
+        dD = dW1 * dI1e + le * (_d2W(I1e, mu, Jm) * dI1e * dI1e + dW1 * _d2I1(m, le))
+        vals[S[4 + K + k]] = dD / (c_dash * eta)
+        vals[S[4 + 2 * K + k]] = (drive - le * dD) / (c_dash * eta)
+    if prescribed:
+        vals[S[S_L_L]] = -1.0
+        return
+    sFU = 4 + 3 * K
+    for j in range(N):
+        vals[S[sFU + j]] = 2.0 * e * (y[j] * a) * a / N * scale
+    if P[HAS_INERTIA] != 0.0:
+        vals[S[S_L_W]] = 1.0
+        vals[S[S_W_L]] = dF_dlam * scale
+        vals[S[S_W_W]] = -P[C_D] * scale
+    else:
+        vals[S[S_L_L]] = dF_dlam * scale
+
+
+# -- the assembled system -------------------------------------------------------------------------------
+@njit(cache=True)
+def rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, f):
+    """f(t, y) of ``M y' = f`` into ``f``: the rows of the line, the membrane and the ledger.
+
+    ``vs`` source voltage [V]; ``lam_p``, ``dlam_p`` prescribed stretch and rate (prescribed loads only);
+    ``lam_max`` the electrode's remembered maximum stretch."""
+    lam = y[int(P[I_L])] + P[LAM0]
+    i0, v1, r1, sum_v2, d_el = _line_rows(P, y, lam, lam_max, vs, f)
+    F, s_e, s_el, s_br, d_visc, w = _membrane_rows(P, B, y, lam, sum_v2, lam_p, f)
+    if P[LEDGER] != 0.0:  # section 9: the rates of the energy quadratures (system.LEDGER order)
+        q = int(P[I_Q])
+        mV = P[M_MULT] * P[VOLUME]
+        prescribed = P[PRESCRIBED] != 0.0
+        f[q] = vs * i0
+        f[q + 1] = (vs - v1 - r1 * i0) * i0
+        f[q + 2] = d_el
+        f[q + 3] = d_visc
+        if P[HAS_INERTIA] != 0.0 and P[C_D] > 0.0:
+            f[q + 4] = mV * P[C_D] * w * w
+        elif P[DAMPED] != 0.0 and not prescribed:
+            f[q + 4] = mV * F * F / P[C_D]
+        else:
+            f[q + 4] = 0.0
+        f[q + 5] = -mV * (s_el + s_br - s_e) * dlam_p if prescribed else 0.0
+
+
+@njit(cache=True)
+def residual(t, y, yp, mass, vs, lam_p, dlam_p, lam_max, P, B, res):
+    """IDA's residual ``M yp - f`` into ``res``."""
+    rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, res)
+    for i in range(len(res)):
+        res[i] = mass[i] * yp[i] - res[i]
+
+
+@njit(cache=True)
+def jacobian(t, y, vs, lam_max, P, B, S, vals):
+    """df/dy at the pattern slots ``S`` (see :func:`pack`) into ``vals`` (zeroed here)."""
+    vals[:] = 0.0
+    lam = y[int(P[I_L])] + P[LAM0]
+    sum_v2, sum_v_dv, a = _line_jacobian(P, y, lam, lam_max, vs, S, vals)
+    _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals)
