@@ -1,7 +1,8 @@
 """Transient results: named outputs with units, computed lazily, and the energy ledger (MODEL.md section 9).
 
-``result["current_A"]`` evaluates the output at every output time (``analysis.output_points`` uniform
-samples, interpolated by IDA, plus event times) the first time it is asked for, and caches it.
+``result["current_A"]`` evaluates the outputs at every output time (``analysis.output_points`` uniform
+samples, interpolated by IDA, plus event times) the first time one is asked for, vectorised over time,
+and caches them.
 """
 
 from __future__ import annotations
@@ -63,9 +64,10 @@ class TransientResult:
         return self.solution.stats
 
     def __getitem__(self, name: str) -> np.ndarray:
-        if name not in self._cache:
+        if name not in self._cache:  # the first request evaluates every output: they share the arrays
             sol = self.solution
-            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, [name], sol.yp))
+            names = self.available() if name in self.available() else [name]
+            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, names, sol.yp))
         return self._cache[name]
 
     def segment_voltages_V(self) -> np.ndarray:
@@ -81,8 +83,9 @@ class TransientResult:
     # -- evaluation ---------------------------------------------------------------------------------------
     def _evaluate(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, names: list[str],
                   Yp: np.ndarray | None = None) -> dict:
-        """Outputs ``names`` at the states ``Y`` (rows) with derivatives ``Yp``: the terminal current is the
-        rate of the total charge, ``C0 sum_j du_j/dt`` (Kirchhoff at the tab). It equals the link current
+        """Outputs ``names`` at the states ``Y`` (rows), vectorised over time, with derivatives ``Yp``.
+
+        The terminal current is the rate of the total charge, ``C0 sum_j du_j/dt`` (Kirchhoff at the tab). It equals the link current
         ``(v_s - v_1) / (R_s + r_1)`` of the residual, but that is a small difference of kilovolt nodes: its
         error is the segment voltage's over the feed resistance, 20-100x larger than that of IDA's
         interpolated derivative (benchmarks/RESULTS.md). Without ``Yp`` the link current is used."""
@@ -90,47 +93,54 @@ class TransientResult:
         unknown = [n for n in names if n not in self.available()]
         if unknown:
             raise KeyError(f"unknown outputs {unknown}; available: {self.available()}")
-        out = {n: np.empty(len(t)) for n in names}
-        saved = sysm.lam_max
-        try:
-            for j in range(len(t)):
-                sysm.lam_max = lam_max[j]
-                ctx = sysm.context(t[j], Y[j])
-                lam, w, xi, u, el = ctx.lam, ctx.w, ctx.xi, ctx.u, ctx.el
-                s_load, s_e, s_el, s_k = ctx.stresses
-                mv2 = ctx.mean_v2
-                v, I, r1 = el["v"], el["I"], el["r1"]
-                C_seg = sysm.C0 * sysm.c0 / el["c"]
-                rate = sysm.membrane.stretch_rate(t[j], ctx)
-                vals = {
-                    "time_s": t[j], "stretch": lam, "stretch_rate_per_s": rate if rate is not None else np.nan,
-                    "thickness_stretch": mech.mode.thickness_stretch(lam),
-                    "thickness_m": mech.H * mech.mode.thickness_stretch(lam),
-                    "area_m2": mech.L0 * mech.W0 * mech.mode.area_stretch(lam),
-                    "source_voltage_V": sysm.waveform(t[j]), "terminal_voltage_V": v[0] + r1 * I[0],
-                    "current_A": I[0], "charge_C": float(np.sum(sysm.C0 * u)),
-                    "capacitance_F": C_seg * sysm.N, "electrode_resistance_ohm": el["R_line"],
-                    "sheet_resistance_ohm_per_sq": sysm.sheet(lam, max(lam_max[j], lam))[0],
-                    "far_end_voltage_V": v[-1], "mean_square_voltage_V2": mv2,
-                    "maxwell_stress_Pa": s_e, "elastic_stress_Pa": s_el, "viscous_stress_Pa": sum(s_k),
-                    "load_stress_Pa": s_load,
-                    "reaction_force_N": (s_el + sum(s_k) - s_e) * mech.face_area if sysm.prescribed else 0.0,
-                    "electrostatic_energy_J": sysm.electrode.electrostatic_energy(u, v),
-                    "elastic_energy_J": sysm.membrane.elastic_energy(lam, xi),
-                    "kinetic_energy_J": mech.kinetic_energy(w) if w is not None else 0.0,
-                }
-                for k in range(sysm.K):
-                    vals[f"viscous_stretch_{k}"] = xi[k]
-                for n in names:
-                    out[n][j] = vals[n]
-        finally:
-            sysm.lam_max = saved
-        if "stretch_rate_per_s" in names and np.isnan(out["stretch_rate_per_s"]).any() and Yp is not None:
-            out["stretch_rate_per_s"] = Yp[:, sysm.iL]  # algebraic stretch: IDA's y'
-        if "current_A" in names and Yp is not None:
-            out["current_A"] = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
-
-        return out
+        # every output at every time at once: the blocks' functions take arrays as they take floats
+        mode, mb = mech.mode, sysm.membrane
+        t = np.asarray(t, float)
+        lam = Y[:, sysm.iL] + sysm.lam0
+        w = Y[:, sysm.iW] if sysm.iW is not None else None
+        xi = [Y[:, k] + sysm.lam0 for k in range(sysm.sX.start, sysm.sX.stop)]
+        U = Y[:, sysm.sU]
+        c = mode.cap(lam)
+        V = U * (sysm.c0 / c)[:, None]
+        R_sq, dR_sq = sysm.sheet(lam, np.maximum(lam_max, lam))
+        R_line = sysm.line.line_resistance(R_sq, dR_sq, lam)[0] * np.ones_like(lam)
+        r1 = sysm.line.share[0] * R_line
+        vs = np.array([sysm.waveform(tj) for tj in t])
+        i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
+        mean_v2 = np.mean(V * V, axis=1)
+        s_load, s_e, s_el, s_k = mb.stresses(lam, xi, mean_v2)
+        s_visc = sum(s_k, np.zeros_like(lam))
+        if Yp is not None:
+            i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
+        if sysm.prescribed:
+            rate = sysm.prescribed_stretch(t)[1]
+        elif sysm.inertia:
+            rate = w
+        elif sysm.damped:
+            rate = (s_load + s_e - s_el - s_visc) / mech.c_d
+        else:
+            rate = Yp[:, sysm.iL] if Yp is not None else np.full_like(lam, np.nan)  # algebraic: IDA's y'
+        ones = np.ones_like(lam)
+        lazy = {
+            "time_s": lambda: t, "stretch": lambda: lam, "stretch_rate_per_s": lambda: rate,
+            "thickness_stretch": lambda: mode.thickness_stretch(lam),
+            "thickness_m": lambda: mech.H * mode.thickness_stretch(lam),
+            "area_m2": lambda: mech.L0 * mech.W0 * mode.area_stretch(lam),
+            "source_voltage_V": lambda: vs, "terminal_voltage_V": lambda: V[:, 0] + r1 * i0,
+            "current_A": lambda: i0, "charge_C": lambda: sysm.C0 * U.sum(axis=1),
+            "capacitance_F": lambda: sysm.C0 * sysm.c0 / c * sysm.N, "electrode_resistance_ohm": lambda: R_line,
+            "sheet_resistance_ohm_per_sq": lambda: R_sq * ones,
+            "far_end_voltage_V": lambda: V[:, -1], "mean_square_voltage_V2": lambda: mean_v2,
+            "maxwell_stress_Pa": lambda: s_e, "elastic_stress_Pa": lambda: s_el, "viscous_stress_Pa": lambda: s_visc,
+            "load_stress_Pa": lambda: s_load * ones,
+            "reaction_force_N": lambda: ((s_el + s_visc - s_e) * mech.face_area if sysm.prescribed else 0.0 * ones),
+            "electrostatic_energy_J": lambda: 0.5 * sysm.C0 * np.sum(U * V, axis=1),
+            "elastic_energy_J": lambda: mb.elastic_energy(lam, xi) * ones,
+            "kinetic_energy_J": lambda: mech.kinetic_energy(w) if w is not None else 0.0 * ones,
+        }
+        for k in range(sysm.K):
+            lazy[f"viscous_stretch_{k}"] = lambda k=k: xi[k]
+        return {n: np.asarray(lazy[n](), float) for n in names}
 
     # -- energy ledger (MODEL.md section 9) ---------------------------------------------------------------
     def ledger(self) -> dict:

@@ -147,6 +147,37 @@ def test_errors_against_tight_reference_fall_with_rtol():
     assert e[-1, 0] < 1e-5 and e[-1, 1] < 1e-5
 
 
+def link_current(result):
+    """(v_s - v_1) / (R_s + r_1) at every output, state by state through the blocks."""
+    s, sol = result.system, result.solution
+    out = []
+    for t, y, lam_max in zip(sol.t, sol.y, sol.lam_max):
+        s.lam_max = lam_max  # the electrode's memory as it was at t
+        out.append(s.context(t, y).el["I"][0])
+    return np.array(out)
+
+
+def test_terminal_current_is_the_rate_of_charge_and_beats_the_link_current():
+    # Kirchhoff at the tab: the rate of the total charge equals the current through the feed, and at a loose
+    # tolerance it is the more accurate of the two (the link current is a small difference of kilovolts)
+    # a thick film on a stiff feed (the benchmark's): v_s - v_1 is ~1e-3 of the kilovolts across the film
+    def kilovolt(rtol):
+        return scene(device={"layer_thickness_m": 1e-3, "length_m": 0.02, "width_m": 0.02},
+                     elastomer={"branches": BRANCHES[:1]},
+                     electrodes={"law": "percolation", "sheet_resistance_ohm_per_sq": 1e6, "memory": False},
+                     drive={"waveform": "sine", "bias_V": 1500.0, "amplitude_V": 1000.0, "frequency_Hz": 200.0},
+                     load={"prestretch": 1.5},
+                     analysis={"t_end_s": 0.01, "rtol": rtol, "segments": 32, "output_points": 1001})
+
+    ref = Simulation(kilovolt(1e-11)).run()
+    amp = np.ptp(ref["current_A"])
+    assert np.abs(ref["current_A"] - link_current(ref)).max() / amp < 1e-6
+    loose = Simulation(kilovolt(1e-4)).run()
+    err_rate = np.abs(loose["current_A"] - ref["current_A"]).max() / amp
+    err_link = np.abs(link_current(loose) - ref["current_A"]).max() / amp
+    assert err_rate < err_link / 5, (err_rate, err_link)
+
+
 def test_pull_in_is_reported_with_time_and_stretch():
     from dynsim import builtin
 

@@ -141,13 +141,17 @@ class SourcePort:
 
     def current(self, t: float, v1: float, r1: float) -> tuple[float, float, float]:
         """Return ``(i0, di0/dv1, di0/dr1)`` [A, S, A/ohm]."""
+        return self.current_at(self.waveform(t), v1, r1)
+
+    def current_at(self, vs, v1, r1):
+        """:meth:`current` at the source voltage ``vs`` [V] (floats or arrays)."""
         R = self.R_s + r1
-        i_lin = (self.waveform(t) - v1) / R
+        i_lin = (vs - v1) / R
         di_dv, di_dr = -1.0 / R, -i_lin / R
         if self.I_lim is None:
             return i_lin, di_dv, di_dr
         a = i_lin / self.I_lim
-        root = math.sqrt(1.0 + a * a)
+        root = np.sqrt(1.0 + a * a)
         i0 = i_lin / root
         g = 1.0 / root**3  # d i0 / d i_lin
         return i0, g * di_dv, g * di_dr

@@ -198,12 +198,12 @@ class MembraneBlock:
             p["W_prescribed"] = -mV * s_presc * self.prescribed_stretch(t)[1][0]
         return p
 
-    def elastic_energy(self, lam: float, xi: list) -> float:
-        """Springs and electrodes, branches at their elastic stretch lam / xi_k [J]."""
+    def elastic_energy(self, lam, xi: list):
+        """Springs and electrodes, branches at their elastic stretch lam / xi_k [J] (floats or arrays)."""
         mech = self.mech
-        U = float(mech.elastic_energy(lam))
+        U = mech.elastic_energy(lam)
         for k, (mu, J, _) in enumerate(self.branches):
-            U += mech.volume * float(con.energy_density(mech.mode.I1(lam / xi[k]), mu, J))
+            U = U + mech.volume * con.energy_density(mech.mode.I1(lam / xi[k]), mu, J)
         return U
 
     # -- SPICE (docs/spice.md) ------------------------------------------------------------------------

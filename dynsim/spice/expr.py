@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from numbers import Real
 
+import numpy as np
+
 
 def num(x: float) -> str:
     """A float as ngspice reads it (no unit suffixes, full precision)."""
@@ -105,14 +107,18 @@ class Sym:
 
 
 def where(cond, a, b):
-    """``a if cond else b`` for floats, ngspice's ternary for a symbolic condition."""
+    """``a if cond else b`` for floats, elementwise for arrays, ngspice's ternary for a symbolic condition."""
     if isinstance(cond, Sym):
         return Sym(f"({cond.s} ? {_s(a)} : {_s(b)})")
+    if isinstance(cond, np.ndarray):
+        return np.where(cond, a, b)
     return a if cond else b
 
 
 def maximum(a, b):
-    """max(a, b) for floats, ngspice's max() for symbols."""
+    """max(a, b) for floats, elementwise for arrays, ngspice's max() for symbols."""
     if isinstance(a, Sym) or isinstance(b, Sym):
         return Sym(f"max({_s(a)},{_s(b)})")
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.maximum(a, b)
     return max(a, b)
