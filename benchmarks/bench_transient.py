@@ -95,7 +95,7 @@ def sweep(N, repeats, quick, budget_s):
     radau_ref = scipy_outputs(ref_sim, *scipy_solver(ref_sim, "Radau", 1e-10)()[1:])
     ref_check = errors(radau_ref, ref)
     rows = []
-    rtols = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-3, 1e-5, 1e-7]
+    rtols = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-3, 1e-5, 1e-7]
     for rtol in rtols:
         sim, run = dynsim_run(N, rtol)
         t, res = timed(run, repeats)
@@ -165,11 +165,40 @@ def scaling(Ns, repeats):
     return rows
 
 
+def breakdown(N: int, repeats: int, rtol: float = 1e-3):
+    """Where dynsim's time goes at one rtol: the run with 2001 outputs and without outputs, the steps, the
+    compiled residual's cost per call, and LSODA's cost per step at about the same stretch error."""
+    sim_out, run_out = dynsim_run(N, rtol)
+    sim_bare = Simulation(reference_scene(N, rtol).replace(analysis={"output_points": 2}))
+    t_out, res = timed(run_out, repeats)
+    t_bare, _ = timed(sim_bare.run, repeats)
+    s = sim_out.system
+    residual = s.residual_function()
+    y, _ = s.initial_state()
+    yp, out = np.zeros(s.n), np.empty(s.n)
+    calls = 20000
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        residual(0.01, y, yp, out)
+    t_call = (time.perf_counter() - t0) / calls
+    steps, nres = res.stats["step_attempts"], res.stats["residual_evaluations"]
+    run_lsoda = scipy_solver(sim_out, "LSODA", rtol * 1e-2)
+    t_l, (sol, _, _) = timed(run_lsoda, repeats)
+    return [("dynsim run, 2001 outputs", f"{t_out:.4f}", ""),
+            ("dynsim run, no outputs", f"{t_bare:.4f}", f"{steps} steps, {nres} residuals, "
+             f"{res.stats['jacobian_evaluations']} Jacobians: {1e6 * t_bare / steps:.1f} us per step"),
+            ("IDA's 2001 interpolated outputs", f"{t_out - t_bare:.4f}", f"{1e6 * (t_out - t_bare) / GRID:.1f} us per output"),
+            ("compiled residual, one call from Python", f"{t_call:.2e}", f"{nres} calls: {t_call * nres:.4f} s"),
+            (f"scipy LSODA at rtol {rtol * 1e-2:.0e}", f"{t_l:.4f}",
+             f"{len(sol.t)} steps, {sol.nfev} residuals: {1e6 * t_l / len(sol.t):.1f} us per step incl. outputs")]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--N", type=int, nargs="+", default=[64, 512])
     ap.add_argument("--scaling", type=int, nargs="*", default=[16, 64, 256, 1024, 4096])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--breakdown", type=int, default=64, help="N of the time breakdown (0: skip)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--budget", type=float, default=60.0, help="stop tightening a scipy method past this many s")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("RESULTS.md"))
@@ -200,16 +229,25 @@ def main(argv=None):
                 lines.append(f"| {what} | {E:.0e} | {d:.4f} | {tb:.4f} | {sb} | {text} |")
         lines.append("")
         print("\n".join(lines[-(len(rows) + 16):]), flush=True)
+    if a.breakdown:
+        lines += [f"### Where the time goes (N = {a.breakdown}, dynsim at rtol 1e-3)", "",
+                  "| part | time [s] | note |", "|---|---|---|"]
+        lines += [f"| {p} | {t} | {n} |" for p, t, n in breakdown(a.breakdown, a.repeats)]
+        lines.append("")
     if a.scaling:
         sc = scaling(a.scaling, a.repeats)
         lines += ["### Cost against N (dynsim, rtol 1e-6)", "",
-                  "| N | Jacobian | time [s] | step attempts | residuals | Jacobians | time / time(previous N) |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| N | Jacobian | time [s] | step attempts | residuals | Jacobians | time per step [us] "
+                  "| time / time(previous N) | per step / previous |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         prev = None
         for N, storage, t, steps, nfev, njev in sc:
+            per_step = t / steps
             ratio = "" if prev is None else f"{t / prev[1]:.2f} (N x{N / prev[0]:.0f})"
-            lines.append(f"| {N} | {storage} | {t:.4f} | {steps} | {nfev} | {njev} | {ratio} |")
-            prev = (N, t)
+            ratio_step = "" if prev is None else f"{per_step / prev[2]:.2f}"
+            lines.append(f"| {N} | {storage} | {t:.4f} | {steps} | {nfev} | {njev} | {1e6 * per_step:.1f} | {ratio} "
+                         f"| {ratio_step} |")
+            prev = (N, t, per_step)
         lines.append("")
     text = "\n".join(lines) + "\n"
     print(text)

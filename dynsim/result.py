@@ -1,8 +1,8 @@
 """Transient results: named outputs with units, computed lazily, and the energy ledger (MODEL.md section 9).
 
-``result["current_A"]`` evaluates the outputs at every output time (``analysis.output_points`` uniform
-samples, interpolated by IDA, plus event times) the first time one is asked for, vectorised over time,
-and caches them.
+``result["current_A"]`` evaluates the output at every output time (``analysis.output_points`` uniform
+samples, interpolated by IDA, plus event times) the first time it is asked for, vectorised over time, and
+caches it.
 """
 
 from __future__ import annotations
@@ -64,10 +64,9 @@ class TransientResult:
         return self.solution.stats
 
     def __getitem__(self, name: str) -> np.ndarray:
-        if name not in self._cache:  # the first request evaluates every output: they share the arrays
+        if name not in self._cache:
             sol = self.solution
-            names = self.available() if name in self.available() else [name]
-            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, names, sol.yp))
+            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, [name], sol.yp))
         return self._cache[name]
 
     def segment_voltages_V(self) -> np.ndarray:
