@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from dynsim.scene import Scene
@@ -19,3 +20,19 @@ def film(mode="equibiaxial", mu=1e5, Jm=math.inf, H=50e-6, **sections):
 @pytest.fixture
 def make_film():
     return film
+
+
+def random_state(system, rng) -> np.ndarray:
+    """A state near rest: stretch and viscous stretches within ~5 %, segment charges of a few hundred volts."""
+    y = np.zeros(system.n)
+    y[system.iL] = 0.05 * rng.standard_normal()
+    if system.iW is not None:
+        y[system.iW] = rng.standard_normal()
+    y[system.sX] = 0.05 * rng.standard_normal(system.K)
+    y[system.sU] = 300 + 100 * rng.standard_normal(system.N)
+    return y
+
+
+@pytest.fixture
+def make_state():
+    return random_state

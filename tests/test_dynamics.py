@@ -97,7 +97,7 @@ JAC_CASES = [
 
 @pytest.mark.parametrize("case", JAC_CASES, ids=[str(i) for i in range(len(JAC_CASES))])
 @pytest.mark.parametrize("below_max", [False, True])
-def test_analytic_jacobian_equals_finite_differences(case, below_max):
+def test_analytic_jacobian_equals_finite_differences(case, below_max, make_state):
     case = dict(case)
     mode = case.pop("mode")
     sc = scene(mode, elastomer={"branches": BRANCHES},
@@ -108,12 +108,7 @@ def test_analytic_jacobian_equals_finite_differences(case, below_max):
     s = DeaSystem.from_scene(sc, ledger=False)
     rng = np.random.default_rng(1)
     for _ in range(3):
-        y = np.zeros(s.n)
-        y[s.iL] = 0.05 * rng.standard_normal()
-        if s.iW is not None:
-            y[s.iW] = rng.standard_normal()
-        y[s.sX] = 0.05 * rng.standard_normal(s.K)
-        y[s.sU] = 300 + 100 * rng.standard_normal(s.N)
+        y = make_state(s, rng)
         s.lam_max = s.lam0 + (0.2 if below_max else -0.2)
         t = 0.0037
         J = s.jacobian_dense(t, y)

@@ -51,17 +51,12 @@ def build(mode="equibiaxial", ledger=True, **sections):
 
 @pytest.mark.parametrize("name", list(CASES))
 @pytest.mark.parametrize("ledger", [False, True])
-def test_kernel_equals_blocks(name, ledger):
+def test_kernel_equals_blocks(name, ledger, make_state):
     case = dict(CASES[name])
     s = build(case.pop("mode", "equibiaxial"), ledger, **case)
     rng = np.random.default_rng(7)
     for trial in range(4):
-        y = np.zeros(s.n)
-        y[s.iL] = 0.05 * rng.standard_normal()
-        if s.iW is not None:
-            y[s.iW] = rng.standard_normal()
-        y[s.sX] = 0.05 * rng.standard_normal(s.K)
-        y[s.sU] = 300 + 100 * rng.standard_normal(s.N)
+        y = make_state(s, rng)
         s.lam_max = s.lam0 + (0.2 if trial % 2 else -0.2)  # above and below the remembered maximum
         t = 0.0037 + 0.001 * trial
         f_k, f_b = s.rhs(t, y), s.rhs_blocks(t, y)
