@@ -10,7 +10,8 @@ report the terminal current as the rate of the total charge, C0 sum du_j/dt: dyn
 derivative, scipy from the derivative of its dense output (a central difference of the interpolant, 1 ns;
 50-250x more accurate than the link current (v_s - v_1) / (R_s + r_1) for every method). Errors are measured
 on 2001 uniform samples against a dynsim run at rtol 1e-11, which is itself checked against Radau at rtol
-1e-10. Times are medians of repeats on a shared, noisy machine; compare the ratios. Results go to
+1e-10. Times are medians of repeats on a shared, noisy machine, taken in rounds that cycle through every
+configuration (a change of load hits all alike); compare the ratios. Results go to
 benchmarks/RESULTS.md.
 """
 
@@ -26,7 +27,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import timed  # noqa: E402
+from common import interleaved  # noqa: E402
 from reference import reference_scene  # noqa: E402
 
 from dynsim.result import TransientResult  # noqa: E402
@@ -94,26 +95,26 @@ def sweep(N, repeats, quick, budget_s):
     ref = outputs_on_grid_dynsim(ref_run())
     radau_ref = scipy_outputs(ref_sim, *scipy_solver(ref_sim, "Radau", 1e-10)()[1:])
     ref_check = errors(radau_ref, ref)
-    rows = []
     rtols = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-3, 1e-5, 1e-7]
-    for rtol in rtols:
-        sim, run = dynsim_run(N, rtol)
-        t, res = timed(run, repeats)
-        rows.append(("dynsim (IDA)", rtol, t, *errors(outputs_on_grid_dynsim(res), ref), res.stats["step_attempts"]))
+    configs = [("dynsim (IDA)", rtol, *dynsim_run(N, rtol)) for rtol in rtols]
+    sim, _ = dynsim_run(N, 1e-6)
     for method in ("LSODA", "BDF", "Radau"):
-        sim, _ = dynsim_run(N, 1e-6)
         for rtol in ([1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if not quick else [1e-4, 1e-6, 1e-8]):
-            run = scipy_solver(sim, method, rtol)
-            t0 = time.perf_counter()
-            sol, Y, Yp = run()
-            first = time.perf_counter() - t0
-            if not sol.success:
-                rows.append((f"scipy {method}", rtol, float("nan"), float("nan"), float("nan"), 0))
-                continue
-            t = first if first > budget_s / 4 else timed(run, repeats)[0]
-            rows.append((f"scipy {method}", rtol, t, *errors(scipy_outputs(sim, Y, Yp), ref), len(sol.t)))
-            if first > budget_s:
-                break
+            configs.append((f"scipy {method}", rtol, sim, scipy_solver(sim, method, rtol)))
+    results = interleaved([(label, run) for label, _, _, run in configs], repeats, budget_s)
+    rows = []
+    for (label, rtol, sim_k, _), timed_out in zip(configs, results):
+        if timed_out is None:
+            continue
+        t, out = timed_out
+        if label.startswith("dynsim"):
+            rows.append((label, rtol, t, *errors(outputs_on_grid_dynsim(out), ref), out.stats["step_attempts"]))
+            continue
+        sol, Y, Yp = out
+        if not sol.success:
+            rows.append((label, rtol, float("nan"), float("nan"), float("nan"), 0))
+            continue
+        rows.append((label, rtol, t, *errors(scipy_outputs(sim_k, Y, Yp), ref), len(sol.t)))
     return rows, ref_check
 
 
@@ -156,13 +157,21 @@ def speedups(rows, targets=(1e-3, 1e-4, 1e-5)):
 
 
 def scaling(Ns, repeats):
+    sims = [dynsim_run(N, 1e-6) for N in Ns]
     rows = []
-    for N in Ns:
-        sim, run = dynsim_run(N, 1e-6)
-        t, res = timed(run, repeats)
+    for N, (sim, _), (t, res) in zip(Ns, sims, interleaved([(N, run) for N, (_, run) in zip(Ns, sims)], repeats)):
         rows.append((N, sim.plan.storage, t, res.stats["step_attempts"], res.stats["residual_evaluations"],
                      res.stats["jacobian_evaluations"]))
     return rows
+
+
+READING = (
+    "Reading: at small N both integrators run at the floor of their Python interfaces. Per step, IDA through "
+    "scikit-sundae costs the residual callback's array wrapping, IDA's own work and our compiled residual; each "
+    "interpolated output costs another scikit-sundae loop iteration; LSODA through solve_ivp costs its Python "
+    "step loop and dense output. IDA takes only somewhat fewer steps than LSODA at equal stretch error, so the "
+    "ratio at N = 64 is the ratio of these per-step floors. At N = 512 the scipy methods pay for dense (LSODA) "
+    "or sparse (BDF, Radau) LU factorisations that grow with N, IDA's band solve does not.")
 
 
 def breakdown(N: int, repeats: int, rtol: float = 1e-3):
@@ -170,8 +179,9 @@ def breakdown(N: int, repeats: int, rtol: float = 1e-3):
     compiled residual's cost per call, and LSODA's cost per step at about the same stretch error."""
     sim_out, run_out = dynsim_run(N, rtol)
     sim_bare = Simulation(reference_scene(N, rtol).replace(analysis={"output_points": 2}))
-    t_out, res = timed(run_out, repeats)
-    t_bare, _ = timed(sim_bare.run, repeats)
+    run_lsoda = scipy_solver(sim_out, "LSODA", rtol * 1e-2)
+    (t_out, res), (t_bare, _), (t_l, (sol, _, _)) = interleaved(
+        [("outputs", run_out), ("bare", sim_bare.run), ("lsoda", run_lsoda)], repeats)
     s = sim_out.system
     residual = s.residual_function()
     y, _ = s.initial_state()
@@ -182,8 +192,6 @@ def breakdown(N: int, repeats: int, rtol: float = 1e-3):
         residual(0.01, y, yp, out)
     t_call = (time.perf_counter() - t0) / calls
     steps, nres = res.stats["step_attempts"], res.stats["residual_evaluations"]
-    run_lsoda = scipy_solver(sim_out, "LSODA", rtol * 1e-2)
-    t_l, (sol, _, _) = timed(run_lsoda, repeats)
     return [("dynsim run, 2001 outputs", f"{t_out:.4f}", ""),
             ("dynsim run, no outputs", f"{t_bare:.4f}", f"{steps} steps, {nres} residuals, "
              f"{res.stats['jacobian_evaluations']} Jacobians: {1e6 * t_bare / steps:.1f} us per step"),
@@ -209,7 +217,7 @@ def main(argv=None):
              "percolation sheet resistance 1 MOhm/sq (no memory), 1500 V bias + 1000 V sine at 200 Hz, 50 ms. "
              "Errors: max over 2001 samples, stretch relative to its swing, current relative to its AC amplitude "
              "(after the first 10 ms), against dynsim at rtol 1e-11. Time: median of "
-             f"{a.repeats} runs, wall seconds.", ""]
+             f"{a.repeats} interleaved rounds after a warm-up, wall seconds.", ""]
     for N in a.N:
         rows, check = sweep(N, a.repeats, a.quick, a.budget)
         lines += [f"### N = {N}", "",
@@ -233,7 +241,7 @@ def main(argv=None):
         lines += [f"### Where the time goes (N = {a.breakdown}, dynsim at rtol 1e-3)", "",
                   "| part | time [s] | note |", "|---|---|---|"]
         lines += [f"| {p} | {t} | {n} |" for p, t, n in breakdown(a.breakdown, a.repeats)]
-        lines.append("")
+        lines += ["", READING, ""]
     if a.scaling:
         sc = scaling(a.scaling, a.repeats)
         lines += ["### Cost against N (dynsim, rtol 1e-6)", "",
