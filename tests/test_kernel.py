@@ -27,6 +27,8 @@ CASES = {
                                                    "capacitance_factor": 0.8}),
     "neo_hookean_no_branches": dict(elastomer={"lock_Jm": float("inf"), "branches": []}),
     "lumped": dict(analysis={"electrode_model": "lumped", "segments": 1}, electrodes=PERCOLATION),
+    # random states stretch the mat past its threshold: both sides clip X at the same floor
+    "past_percolation_threshold": dict(electrodes={**PERCOLATION, "density_ratio": 1.02, "memory": False}),
     "ideal_electrodes": dict(electrodes={"sheet_resistance_ohm_per_sq": 0.0}, analysis={"segments": 1}),
 }
 
