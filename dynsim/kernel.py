@@ -364,3 +364,22 @@ def jacobian(t, y, vs, lam_max, P, B, S, vals):
     lam = y[int(P[I_L])] + P[LAM0]
     sum_v2, sum_v_dv, a = _line_jacobian(P, y, lam, lam_max, vs, S, vals)
     _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals)
+
+
+@njit(cache=True)
+def newton_matrix(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, JJ, dense):
+    """IDA's Newton matrix ``cj M - df/dy`` into the n x n array ``JJ``: zeroed and complete (``dense``), or
+    only the pattern entries with ``keep`` written and nothing else touched (band storage reads the band
+    out of a full array that it never clears; STACK-NOTES 6)."""
+    jacobian(t, y, vs, lam_max, P, B, S, vals)
+    if dense:
+        JJ[:, :] = 0.0
+    for i in range(JJ.shape[0]):
+        JJ[i, i] = cj * mass[i]
+    for k in range(len(rows)):
+        if keep[k]:
+            if rows[k] == cols[k]:
+                JJ[rows[k], rows[k]] -= vals[k]
+            else:
+                JJ[rows[k], cols[k]] = -vals[k]
+

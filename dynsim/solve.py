@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from sksundae.ida import IDA
 
+from . import kernel
 from .errors import SolverError
 from .system import DeaSystem
 
@@ -77,30 +78,21 @@ _HINTS = {
 
 
 def _jacfn_factory(system: DeaSystem, storage: str):
+    """IDA's Jacobian callback (compiled assembly of ``cj M - df/dy``) and the band half-width (or None).
+    Band storage keeps the tridiagonal line and the mechanical block and drops the off-band entries (the
+    Maxwell row and the stretch column): an approximate Newton matrix, the residual stays exact."""
     rows, cols, mass = system.pat_rows, system.pat_cols, system.mass
-    n = system.n
-    diag = np.arange(n)
-    if storage == "band":
-        band = system.K + 2
-        keep = np.abs(rows - cols) <= band  # off-band entries (Maxwell row, stretch column) are dropped
-        off = keep & (rows != cols)
-        on = rows == cols
+    band = system.K + 2 if storage == "band" else None
+    keep = np.abs(rows - cols) <= band if band else np.ones(len(rows), dtype=bool)
+    vals = np.empty(len(rows))
+    dense = band is None
+    P, B, S, waveform, electrode = system._P, system._B, system._S, system.waveform, system.electrode
 
-        def jac(t, y, yp, res, cj, JJ):
-            # JJ is a full n x n array here: write only in-band entries, never zero it (STACK-NOTES 6)
-            vals = system.jac_values(t, y)
-            JJ[diag, diag] = cj * mass
-            JJ[rows[off], cols[off]] = -vals[off]
-            JJ[rows[on], rows[on]] -= vals[on]
+    def jac(t, y, yp, res, cj, JJ):
+        kernel.newton_matrix(t, y, waveform(t), electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
+                             JJ, dense)
 
-        return jac, band
-
-    def jac(t, y, yp, res, cj, JJ):  # dense
-        JJ[:, :] = 0.0
-        JJ[rows, cols] = -system.jac_values(t, y)
-        JJ[diag, diag] += cj * mass
-
-    return jac, None
+    return jac, band
 
 
 def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "dense",
