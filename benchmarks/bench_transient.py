@@ -8,7 +8,8 @@ dynsim.kernel; the film has inertia, so the DAE is an ODE with M = I) and its an
 BDF and Radau, dense for LSODA), and the same per-state absolute tolerances as dynsim at each rtol. Both
 report the terminal current as the rate of the total charge, C0 sum du_j/dt: dynsim from IDA's interpolated
 derivative, scipy from the derivative of its dense output (a central difference of the interpolant, 1 ns;
-50-250x more accurate than the link current (v_s - v_1) / (R_s + r_1) for every method). Errors are measured
+50-250x more accurate than the link current (v_s - v_1) / (R_s + r_1) for every method on this scene, whose
+feed drop is 2e-3 of the drive; dynsim's plan makes the same choice, docs/architecture.md). Errors are measured
 on 2001 uniform samples against a dynsim run at rtol 1e-11, which is itself checked against Radau at rtol
 1e-10. Times are medians of repeats on a shared, noisy machine, taken in rounds that cycle through every
 configuration (a change of load hits all alike); compare the ratios. Results go to

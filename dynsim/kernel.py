@@ -4,8 +4,8 @@ IDA calls the residual 10^3-10^4 times per run. The blocks (:mod:`dynsim.blocks`
 readably, evaluate them on symbols for the SPICE export and compute the outputs, but one evaluation through
 them costs ~18 us of Python at N = 64; this module evaluates the same rows (MODEL.md sections 2-7 and 9:
 membrane, electrode line, drive port, ledger rates) and the same Jacobian entries in one compiled call of
-~1-2 us. ``tests/test_kernel.py`` checks kernel against blocks, row by row and entry by entry, in every
-configuration the blocks support; the blocks stay the specification.
+~1-2 us. ``tests/test_kernel.py`` checks kernel against blocks, row by row and entry by entry, in a matrix
+of configurations that exercises every row and option of the blocks; the blocks stay the specification.
 
 Everything scene-dependent is packed once into a float array ``P`` (indices below), the branches into a
 ``(K, 3)`` array of ``(mu_k, J_k, eta_k)`` and the Jacobian slots into an int array. What depends on time in
@@ -39,7 +39,8 @@ N_PARAMS = 36
 
 
 def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(P, branches, slots) of a :class:`~dynsim.system.DeaSystem` (plain arrays: they pickle)."""
+    """(P, branches, slots) of a :class:`~dynsim.system.DeaSystem` (plain arrays: they pickle). A slot of -1
+    marks an entry that the configuration does not have; the kernel never writes those."""
     mech, sheet, line, port, mb = system.mech, system.sheet, system.line, system.port, system.membrane
     m = mech.mode.multiplicity
     P = np.zeros(N_PARAMS)

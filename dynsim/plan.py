@@ -22,6 +22,8 @@ from .system import DeaSystem
 # measured (benchmarks/RESULTS.md): dense and band cost the same up to N ~ 128; dense is the exact Newton
 # matrix, band drops the Maxwell row and stretch column outside the band and scales linearly
 DENSE_MAX_STATES = 130
+# below this feed drop (fraction of the drive voltage) the terminal current is the rate of the total charge
+CURRENT_DROP_RATE_OF_CHARGE = 1e-2
 # IDA cannot be asked for more than this relative accuracy on a double-precision state
 _RTOL_FLOOR = 1e-12
 
@@ -44,6 +46,7 @@ class Plan:
     pull_in_stretch: float | None
     stretch_swing: float
     first_step: float = 0.0
+    current_output: str = "link"  # how the terminal current is computed (``tolerances`` decides)
     decisions: list[Decision] = field(default_factory=list)
 
     def __str__(self) -> str:
@@ -87,6 +90,19 @@ class Plan:
                                        f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
                                        f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), "
                                        f"energy {0.01 * rtol * E_scale:.3g} J"))
+        # The terminal current: the link current (v_s - v_1) / R_feed loses digits to cancellation when the feed
+        # drop is a small fraction of the node voltage; the rate of the total charge, from IDA's interpolated
+        # derivative, does not (measured: 30-230x more accurate at a drop of 2e-3, 0.4-1.9x at 2e-2 to 0.14,
+        # and worse at a current limiter's knee, where the limiter takes up the drop).
+        drop = R_feed * C_tot / tau
+        if drop < CURRENT_DROP_RATE_OF_CHARGE and system.port.I_lim is None:
+            self.current_output = "rate_of_charge"
+            why = f"feed drop ~{drop:.2g} of the drive: the link current would cancel digits"
+        else:
+            self.current_output = "link"
+            why = "current limiter" if system.port.I_lim is not None else f"feed drop ~{drop:.2g} of the drive"
+        self.decisions.append(Decision("terminal current", "rate of total charge" if self.current_output ==
+                                       "rate_of_charge" else "link current", why))
         # the first step must resolve the fastest electrical time constant: IDA's own estimate starts from
         # y' = 0 at rest and fails its error test repeatedly on a charging edge
         tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s

@@ -84,10 +84,10 @@ class TransientResult:
                   Yp: np.ndarray | None = None) -> dict:
         """Outputs ``names`` at the states ``Y`` (rows), vectorised over time, with derivatives ``Yp``.
 
-        The terminal current is the rate of the total charge, ``C0 sum_j du_j/dt`` (Kirchhoff at the tab). It equals the link current
-        ``(v_s - v_1) / (R_s + r_1)`` of the residual, but that is a small difference of kilovolt nodes: its
-        error is the segment voltage's over the feed resistance, 20-100x larger than that of IDA's
-        interpolated derivative (benchmarks/RESULTS.md). Without ``Yp`` the link current is used."""
+        The terminal current is the link current ``(v_s - v_1) / (R_s + r_1)`` of the residual, or, where the
+        plan found that to be a small difference of kilovolt nodes (``plan.current_output``), the rate of the
+        total charge ``C0 sum_j du_j/dt`` from ``Yp`` (Kirchhoff at the tab: the same current, without the
+        cancellation)."""
         sysm, mech = self.system, self.system.mech
         unknown = [n for n in names if n not in self.available()]
         if unknown:
@@ -105,12 +105,13 @@ class TransientResult:
         R_line = sysm.line.line_resistance(R_sq, dR_sq, lam)[0] * np.ones_like(lam)
         r1 = sysm.line.share[0] * R_line
         vs = np.array([sysm.waveform(tj) for tj in t])
-        i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
+        if Yp is not None and self.plan.current_output == "rate_of_charge":
+            i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
+        else:
+            i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
         mean_v2 = np.mean(V * V, axis=1)
         s_load, s_e, s_el, s_k = mb.stresses(lam, xi, mean_v2)
         s_visc = sum(s_k, np.zeros_like(lam))
-        if Yp is not None:
-            i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
         if sysm.prescribed:
             rate = sysm.prescribed_stretch(t)[1]
         elif sysm.inertia:

@@ -176,11 +176,6 @@ class DeaSystem:
     def _electrical(self, t, lam, u):
         return self.electrode.electrical(t, lam, u)
 
-    def _stresses(self, lam, xi, v):
-        """(s_load, s_e, s_el, [s_k], <v**2>) [Pa, V**2] (MODEL.md section 4)."""
-        mean_v2 = float(np.dot(v, v)) / self.N
-        return (*self.membrane.stresses(lam, xi, mean_v2), mean_v2)
-
     def context(self, t: float, y: np.ndarray) -> Context:
         ctx = Context()
         ctx.t = t

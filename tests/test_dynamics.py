@@ -164,13 +164,28 @@ def test_terminal_current_is_the_rate_of_charge_and_beats_the_link_current():
                      load={"prestretch": 1.5},
                      analysis={"t_end_s": 0.01, "rtol": rtol, "segments": 32, "output_points": 1001})
 
-    ref = Simulation(kilovolt(1e-11)).run()
+    ref_sim = Simulation(kilovolt(1e-11))
+    assert ref_sim.plan.current_output == "rate_of_charge"
+    ref = ref_sim.run()
     amp = np.ptp(ref["current_A"])
     assert np.abs(ref["current_A"] - link_current(ref)).max() / amp < 1e-6
     loose = Simulation(kilovolt(1e-4)).run()
     err_rate = np.abs(loose["current_A"] - ref["current_A"]).max() / amp
     err_link = np.abs(link_current(loose) - ref["current_A"]).max() / amp
     assert err_rate < err_link / 5, (err_rate, err_link)
+
+
+def test_terminal_current_is_the_link_current_where_the_feed_drop_is_large():
+    # the VHB step example: the feed drop is ~0.1 of the drive, no cancellation; and a limiter takes up the
+    # drop whenever it acts
+    from dynsim import builtin
+
+    for sc in (builtin.load("vhb_step"), reference_sine(1e-6).replace(drive={"current_limit_A": 1e-4})):
+        sim = Simulation(sc)
+        assert sim.plan.current_output == "link"
+        r = sim.run()
+        i = r["current_A"]
+        assert np.abs(i - link_current(r)).max() < 1e-12 * np.abs(i).max()
 
 
 def test_pull_in_is_reported_with_time_and_stretch():

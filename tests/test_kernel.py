@@ -1,5 +1,6 @@
 """The compiled kernel (dynsim.kernel) evaluates the blocks' equations: rows, ledger rates and Jacobian
-entries equal the block-by-block evaluation, the specification, in every configuration the blocks support."""
+entries equal the block-by-block evaluation, the specification, in a matrix of configurations that exercises
+every row and option of the blocks."""
 
 import numpy as np
 import pytest
@@ -25,6 +26,11 @@ CASES = {
                                              "mass_kg": 1e-3},
                                        electrodes={**PERCOLATION, "thickness_m": 2e-6, "shear_modulus_Pa": 1e6,
                                                    "capacitance_factor": 0.8}),
+    "pure_shear_stiff_electrodes_prestretch": dict(mode="pure_shear", load={"prestretch": 1.3},
+                                                   electrodes={**PERCOLATION, "thickness_m": 3e-6,
+                                                               "shear_modulus_Pa": 2e6}),
+    "one_distributed_segment": dict(analysis={"segments": 1}, electrodes=PERCOLATION,
+                                    membrane={"damping_Pa_s": 2.0}),
     "neo_hookean_no_branches": dict(elastomer={"lock_Jm": float("inf"), "branches": []}),
     "lumped": dict(analysis={"electrode_model": "lumped", "segments": 1}, electrodes=PERCOLATION),
     # random states stretch the mat past its threshold: both sides clip X at the same floor
