@@ -157,7 +157,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     else:
         y = np.array(y0, float)
         yp = system.rhs(0.0, y) * mass
-    ts, ys, yps, lmax = [np.zeros(1)], [y[None, :].copy()], [yp[None, :].copy()], [np.array([system.lam_max])]
+    ts, ys, yps, lmax = [], [], [], []  # per segment; the first one includes the start
     events: list[Event] = []
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
     edges = [0.0, *system.breakpoints(t_end), t_end]
@@ -174,10 +174,11 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
             yp = system.rhs(a, y) * mass  # consistent derivative after the corner
         tspan = np.array([a, *outs[(outs > a) & (outs < b)], b])
         if system.needs_step_hook:
-            seg, seg_events, nfev, njev, steps = _segment_stepwise(solver, system, tspan, y, yp, stops, voltage_of)
+            seg, seg_events, nfev, njev, steps = _segment_stepwise(solver, system, tspan, y, yp, stops, voltage_of,
+                                                                   with_start=not ts)
             stats["steps"] = (stats["steps"] or 0) + steps
         else:
-            seg, seg_events, nfev, njev = _segment_batch(solver, system, tspan, y, yp, voltage_of)
+            seg, seg_events, nfev, njev = _segment_batch(solver, system, tspan, y, yp, voltage_of, with_start=not ts)
         seg_t, seg_y, seg_yp, seg_lm = seg
         ts.append(seg_t)
         ys.append(seg_y)
@@ -196,23 +197,27 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
             break
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["step_attempts"] = last_t[1]
-    ys_arr = np.concatenate(ys)
-    ts_arr = np.concatenate(ts)
-    if not np.all(np.isfinite(ys_arr)):
+    # one segment (the common case) is returned as IDA wrote it: at N = 4096 a copy is 130 MB of fresh pages
+    ys_arr, ts_arr, yps_arr, lmax_arr = (parts[0] if len(parts) == 1 else np.concatenate(parts)
+                                         for parts in (ys, ts, yps, lmax))
+    if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):  # the sum: no array-sized temporary
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
         raise SolverError("the solution became non-finite", float(ts_arr[bad]),
                           {"stretch": float(ys_arr[max(bad - 1, 0), system.iL] + system.lam0)},
                           "the state left its physical domain; tighten rtol or check the events")
-    return Solution(ts_arr, ys_arr, np.concatenate(yps), np.concatenate(lmax), events, stats, stopped)
+    return Solution(ts_arr, ys_arr, yps_arr, lmax_arr, events, stats, stopped)
 
 
-def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops: list[bool], voltage_of):
+def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops: list[bool], voltage_of,
+                      with_start: bool):
     """One internal step at a time over tspan[0]..tspan[-1], updating the remembered maximum stretch after
     each, returning IDA-interpolated states at the output times within each step, and stopping at the first
     root of an event whose policy is 'stop'."""
     a, b = tspan[0], tspan[-1]
     solver.init_step(a, y, yp)
     out, events, seen, t, steps, j = [], [], 0, a, 0, 1  # steps: accepted internal steps
+    if with_start:
+        out.append((a, np.array(y, float), np.array(yp, float), system.lam_max))
     nfev = njev = 0
     while t < b:
         lam_max_before = system.lam_max
@@ -242,7 +247,7 @@ def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops
     return seg, events, nfev, njev, steps
 
 
-def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of):
+def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of, with_start: bool):
     """The whole segment in one call (IDA's loop in C, outputs interpolated by IDA at tspan); IDA itself
     stops at terminal ('stop') events and appends the event state."""
     if len(tspan) == 2:
@@ -252,11 +257,14 @@ def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_
         if not res.success:
             raise _failure(system, res, float(res.t), res.y, voltage_of)
         ts_, ys_, yps_ = np.array([float(res.t)]), res.y[None, :], res.yp[None, :]
+        if with_start:
+            ts_, ys_, yps_ = np.append(tspan[0], ts_), np.vstack([y, ys_]), np.vstack([yp, yps_])
     else:
         res = solver.solve(tspan, y, yp)
         if not res.success:
             raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
-        ts_, ys_, yps_ = res.t[1:], res.y[1:], res.yp[1:]
+        k0 = 0 if with_start else 1  # IDA's first row is the start
+        ts_, ys_, yps_ = res.t[k0:], res.y[k0:], res.yp[k0:]
     out = (ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
     events = []
     if res.i_events is not None:
