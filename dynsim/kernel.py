@@ -35,7 +35,8 @@ N_PARAMS = 36
 
 # -- indices into the Jacobian slot array (-1: entry absent in this configuration) -------------------------
 (S_L_W, S_W_L, S_W_W, S_L_L) = range(4)
-# then K entries each: F row / x_k column, x_k row / L column, x_k row / x_k column
+# then K entries each: F row / x_k column, x_k row / L column, x_k row / x_k column; then the vectors of
+# :func:`_slot_offsets` (the order :func:`pack` concatenates them in)
 
 
 def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -76,6 +77,15 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                             el._ix_U_L.astype(np.int64), el._ix_U_U.astype(np.int64),
                             el._ix_U_lo.astype(np.int64), el._ix_U_up.astype(np.int64)])
     return P, branches, slots
+
+
+@njit(cache=True, inline="always")
+def _slot_offsets(K, N):
+    """Start of each slot group in S: F row / x_k, x_k / L, x_k / x_k (K each), F row / u_j, u_j / L, u_j / u_j
+    (N each), u_j / u_j-1, u_j / u_j+1 (N - 1 each)."""
+    s_FX, s_XL, s_XX = 4, 4 + K, 4 + 2 * K
+    s_FU = 4 + 3 * K
+    return s_FX, s_XL, s_XX, s_FU, s_FU + N, s_FU + 2 * N, s_FU + 3 * N, s_FU + 4 * N - 1
 
 
 # -- mode kinematics (dynsim.kinematics) and Gent springs (dynsim.constitutive) ----------------------------
@@ -208,8 +218,7 @@ def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
     v1 = y[0] * a
     _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
     inv_C0 = 1.0 / P[C0_SEG]
-    n_mem = 4 + 3 * int(P[K_BR])
-    sUL, sUU, sUlo, sUup = n_mem + N, n_mem + 2 * N, n_mem + 3 * N, n_mem + 4 * N - 1
+    _, _, _, _, sUL, sUU, sUlo, sUup = _slot_offsets(int(P[K_BR]), N)
     g = a * N / R_line if N > 1 else 0.0  # link conductance times dv/du (links 2..N)
     dv_prev = -v1 * dc / c
     dI_in = di_dv * dv_prev + di_dr * P[SHARE0] * dR_line
@@ -280,6 +289,7 @@ def _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals):
     """The membrane's entries: the force row (dense in the charges) and the flow rules."""
     m, N = P[M_MULT], int(P[N_SEG])
     iX, K = int(P[I_X]), int(P[K_BR])
+    s_FX, s_XL, s_XX, s_FU = _slot_offsets(K, N)[:4]
     prescribed = P[PRESCRIBED] != 0.0
     e, de = P[E_COEF] * _dcap(m, lam), P[E_COEF] * _d2cap(m, lam)
     dF_dlam = de * sum_v2 / N + 2.0 * e * sum_v_dv / N
@@ -302,19 +312,18 @@ def _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals):
         stiff = _stiffness(m, le, mu, Jm)
         dF_dlam -= stiff / (xi * xi)
         if not prescribed:
-            vals[S[4 + k]] = (stiff * lam / xi**3 + _stress(m, le, mu, Jm) / (xi * xi)) * scale
+            vals[S[s_FX + k]] = (stiff * lam / xi**3 + _stress(m, le, mu, Jm) / (xi * xi)) * scale
         I1e, dI1e = _I1(m, le), _dI1(m, le)
         dW1 = _dW(I1e, mu, Jm)
         drive = le * dW1 * dI1e
         dD = dW1 * dI1e + le * (_d2W(I1e, mu, Jm) * dI1e * dI1e + dW1 * _d2I1(m, le))
-        vals[S[4 + K + k]] = dD / (c_dash * eta)
-        vals[S[4 + 2 * K + k]] = (drive - le * dD) / (c_dash * eta)
+        vals[S[s_XL + k]] = dD / (c_dash * eta)
+        vals[S[s_XX + k]] = (drive - le * dD) / (c_dash * eta)
     if prescribed:
         vals[S[S_L_L]] = -1.0
         return
-    sFU = 4 + 3 * K
     for j in range(N):
-        vals[S[sFU + j]] = 2.0 * e * (y[j] * a) * a / N * scale
+        vals[S[s_FU + j]] = 2.0 * e * (y[j] * a) * a / N * scale
     if P[HAS_INERTIA] != 0.0:
         vals[S[S_L_W]] = 1.0
         vals[S[S_W_L]] = dF_dlam * scale
