@@ -217,21 +217,38 @@ def test_solver_failure_raises_with_time_state_and_hint():
     assert "stretch" in err.value.state
 
 
-def test_runaway_without_events_stays_finite_or_raises():
-    """With every event off, a neo-Hookean film past its instability runs away; the run ends cleanly
-    (finite outputs) or raises SolverError, never NaN."""
+def test_runaway_without_events_runs_past_the_emi_without_nan():
+    """A neo-Hookean film stepped far past its instability: with the pull-in event on, the run stops at the
+    equibiaxial EMI stretch 4**(1/6) (MODEL.md section 4); with every event off, the same trajectory goes on
+    through that point and runs away to many times the EMI stretch with the energy ledger closed. An IDA
+    failure after the instability would be acceptable; a non-finite state is not (that is a bug, and it
+    used to pass this test as a SolverError)."""
     from dynsim import builtin
 
-    sc = builtin.load("vhb_pull_in").replace(
-        events={"pull_in": "off", "percolation_loss": "off", "gent_lock": "off"},
-        elastomer={"lock_Jm": math.inf, "branches": []}, electrodes={"law": "constant"}, analysis={"t_end_s": 0.02})
+    base = builtin.load("vhb_pull_in").replace(elastomer={"lock_Jm": math.inf, "branches": []},
+                                               electrodes={"law": "constant"}, analysis={"t_end_s": 0.02})
+    sim_ev = Simulation(base.replace(events={"pull_in": "stop", "percolation_loss": "off", "gent_lock": "off"}))
+    emi = 4 ** (1 / 6)
+    assert sim_ev.plan.pull_in_stretch == pytest.approx(emi, rel=1e-9)
+    (ev,) = sim_ev.run().events
+    assert ev.name == "pull_in" and ev.stretch == pytest.approx(emi, rel=1e-6) and 0 < ev.time_s < 1e-3
+
+    sim = Simulation(base.replace(events={"pull_in": "off", "percolation_loss": "off", "gent_lock": "off"}))
+    times = np.union1d(np.linspace(0.0, 0.02, 1001), [ev.time_s])
     try:
-        r = Simulation(sc).run()
-    except SolverError:
+        r = sim.run(output_times=times)
+    except SolverError as err:
+        assert str(err).startswith("IDA failed"), err  # not "the solution became non-finite"
+        assert err.time_s > ev.time_s and err.state["stretch"] > emi
         return
-    assert r["stretch"][-1] > 5.0  # it really ran away
-    for name in ("stretch", "current_A", "maxwell_stress_Pa"):
-        assert np.all(np.isfinite(r[name]))
+    lam = r["stretch"]
+    # the event changes nothing before it: the free run passes the EMI where the event fired
+    k = int(np.searchsorted(r.t, ev.time_s))
+    assert r.t[k] == ev.time_s and lam[k] == pytest.approx(ev.stretch, rel=1e-9)
+    assert lam.max() > 10 * emi  # it really ran away
+    for name in r.available():
+        assert np.all(np.isfinite(r[name])), name
+    assert r.ledger()["relative_residual"] < 1e-6
 
 
 @pytest.mark.parametrize("policy", ["stop", "flag"])

@@ -601,3 +601,144 @@ def test_every_transient_output_has_a_relation(runs):
 @pytest.mark.parametrize("name", list(TRANSIENT_RELATIONS))
 def test_transient_output(name, mode, runs):
     TRANSIENT_RELATIONS[name][0](runs, mode)
+
+
+# -- small-signal outputs at low frequency against DC closed forms ---------------------------------------
+LOADS = {"dead_load_N": 0.01, "true_stress_Pa": 4e3, "spring_N_per_m": 1.0, "spring_rest_stretch": 1.05}
+BIAS_V = 500.0
+F_LOW_HZ = 1e-2  # w / w_n ~ 1e-6 and w R C ~ 1e-7: the response is the quasi-static one to ~1e-7
+F_MID_HZ = 10.0  # w R C ~ 1e-3: Re Z is the line's resistance to ~1e-7 (at F_LOW it drowns in rounding)
+
+
+def ss_scene(mode, clamp):
+    """The DC film's loads at a 500 V bias through 1 kOhm on a resistive 8-segment line; or clamped at 1.2."""
+    load = {"kind": "clamp", "stretch": 1.2} if clamp else LOADS
+    return film(mode, load=load, electrodes={"sheet_resistance_ohm_per_sq": 1e5},
+                drive={"waveform": "sine", "bias_V": BIAS_V, "amplitude_V": 5.0, "series_resistance_ohm": 1e3},
+                analysis={"kind": "small_signal"})
+
+
+@pytest.fixture(scope="module")
+def small():
+    """(mode, clamped) -> (scene, operating stretch, {name: data at [F_LOW_HZ, F_MID_HZ]})."""
+    cache = {}
+
+    def get(mode, clamp):
+        if (mode, clamp) not in cache:
+            sc = ss_scene(mode, clamp)
+            names = [n for n in TRANSFER_UNITS if clamp or n != "blocked_force_N"]
+            ss = small_signal(sc, np.array([F_LOW_HZ, F_MID_HZ]), names)
+            lam = 1.2 if clamp else equilibrium_stretch(sc, BIAS_V)
+            assert ss[names[0]].meta["operating_stretch"] == pytest.approx(lam, rel=1e-10)
+            cache[mode, clamp] = (sc, lam, {n: fr.data for n, fr in ss.items()})
+        return cache[mode, clamp]
+
+    return get
+
+
+def quasi_static_slope(sc, lam):
+    """dlam/dV of the relaxed curve V(lam) = sqrt((s_elastic - s_load) / (s_e per V**2)) (MODEL.md section 4)."""
+    def V(x):
+        return np.sqrt((elastic_s(sc, x) - load_s(sc, x)) / maxwell_s(sc, x, 1.0))
+    h = 1e-6
+    return 2 * h / (V(lam + h) - V(lam - h))
+
+
+def differential_capacitance(sc, lam, dlam_dV):
+    """dQ/dV of Q = C(lam(V)) V along the relaxed curve [F]."""
+    h = 1e-6
+    return capacitance(sc, lam) + BIAS_V * (capacitance(sc, lam + h) - capacitance(sc, lam - h)) / (2 * h) * dlam_dV
+
+
+def ladder_resistance(sc, lam):
+    """Low-frequency series resistance of the midpoint ladder: the current through link k is the share
+    (N - k + 1)/N of the terminal current (uniform charging), so sum_k r_k ((N - k + 1)/N)**2 with
+    r_1 = R/2N, r_k = R/N gives R (1/3 + 1/(6 N**2)) -> R/3, the continuous line's (MODEL.md section 6)."""
+    N = sc.analysis.segments
+    R = line_resistance(sc, sc.electrodes.sheet_resistance_ohm_per_sq, lam)
+    share = np.arange(N, 0, -1) / N
+    r = np.full(N, R / N)
+    r[0] = R / (2 * N)
+    assert np.sum(r * share**2) == pytest.approx(R * (1 / 3 + 1 / (6 * N**2)), rel=1e-12)
+    return float(np.sum(r * share**2))
+
+
+def ss_check_stretch(small, mode):
+    sc, lam, d = small(mode, False)
+    assert d["stretch"][0] == pytest.approx(quasi_static_slope(sc, lam), rel=1e-6)
+    assert abs(small(mode, True)[2]["stretch"][0]) == 0.0
+
+
+def ss_check_displacement(small, mode):
+    sc, lam, d = small(mode, False)
+    assert d["displacement_m"][0] == pytest.approx(sc.device.length_m * quasi_static_slope(sc, lam), rel=1e-6)
+
+
+def ss_check_thickness_strain(small, mode):
+    # lambda3 = 1 / (lambda1 lambda2): d lambda3 / lambda3 = -(d lambda1 / lambda1 + d lambda2 / lambda2)
+    sc, lam, d = small(mode, False)
+    h = 1e-7
+    dlog_lam2 = (np.log(lam2_of(mode, lam + h)) - np.log(lam2_of(mode, lam - h))) / (2 * h)
+    expect = -(1 / lam + dlog_lam2) * quasi_static_slope(sc, lam)
+    assert d["thickness_strain"][0] == pytest.approx(expect, rel=1e-6)
+
+
+def ss_check_current(small, mode):
+    # per source volt: i = 1 / (R_s + Z_tab) -> j w dQ/dV at low frequency, and Re(1/i) -> R_s + R_ladder
+    sc, lam, d = small(mode, False)
+    w = 2 * np.pi * np.array([F_LOW_HZ, F_MID_HZ])
+    Cd = differential_capacitance(sc, lam, quasi_static_slope(sc, lam))
+    assert d["current_A"][0].imag / w[0] == pytest.approx(Cd, rel=1e-6)
+    R_series = sc.drive.series_resistance_ohm + ladder_resistance(sc, lam)
+    assert (1 / d["current_A"][1]).real == pytest.approx(R_series, rel=1e-6)
+    sc, lam, d = small(mode, True)
+    assert d["current_A"][0].imag / w[0] == pytest.approx(capacitance(sc, lam), rel=1e-6)
+
+
+def ss_check_admittance(small, mode):
+    # at the tab: Y -> j w dQ/dV (the film's motion adds V dC/dlam dlam/dV); clamped, j w C
+    w = 2 * np.pi * F_LOW_HZ
+    sc, lam, d = small(mode, False)
+    assert d["admittance_S"][0].imag / w == pytest.approx(differential_capacitance(sc, lam, quasi_static_slope(sc, lam)),
+                                                          rel=1e-6)
+    sc, lam, d = small(mode, True)
+    assert d["admittance_S"][0].imag / w == pytest.approx(capacitance(sc, lam), rel=1e-6)
+
+
+def ss_check_impedance(small, mode):
+    # at the tab (v_tab = v_s - R_s i, so R_s is not in it): Z ~ 1/(j w C) + R/3 (ladder: + R/6N**2)
+    w = 2 * np.pi * np.array([F_LOW_HZ, F_MID_HZ])
+    for clamp in (False, True):
+        sc, lam, d = small(mode, clamp)
+        C = capacitance(sc, lam) if clamp else differential_capacitance(sc, lam, quasi_static_slope(sc, lam))
+        assert -1 / (w[0] * d["impedance_ohm"][0].imag) == pytest.approx(C, rel=1e-6)
+        assert d["impedance_ohm"][1].real == pytest.approx(ladder_resistance(sc, lam), rel=1e-6)
+
+
+def ss_check_blocked_force(small, mode):
+    # d/dV of the blocking force: the Maxwell stress eps E**2 on the current face, per reference face W0 n H
+    sc, lam, d = small(mode, True)
+    h = 1e-3
+    F = [face_area(sc) * maxwell_s(sc, lam, V**2) for V in (BIAS_V - h, BIAS_V + h)]
+    assert d["blocked_force_N"][0] == pytest.approx((F[1] - F[0]) / (2 * h), rel=1e-6)
+
+
+SMALL_SIGNAL_RELATIONS = {
+    "stretch": (ss_check_stretch, "slope of the relaxed curve dlam/dV; 0 when clamped"),
+    "displacement_m": (ss_check_displacement, "L0 dlam/dV"),
+    "thickness_strain": (ss_check_thickness_strain, "-(dlam1/lam1 + dlam2/lam2) per V"),
+    "current_A": (ss_check_current, "j w dQ/dV; Re 1/i = R_s + R(1/3 + 1/6N**2)"),
+    "admittance_S": (ss_check_admittance, "j w dQ/dV at the tab; j w C clamped"),
+    "impedance_ohm": (ss_check_impedance, "1/(j w C) + R(1/3 + 1/6N**2) at the tab"),
+    "blocked_force_N": (ss_check_blocked_force, "d(eps E**2 x face)/dV"),
+}
+
+
+def test_every_small_signal_output_has_a_relation():
+    assert set(SMALL_SIGNAL_RELATIONS) == set(TRANSFER_UNITS)
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("name", list(SMALL_SIGNAL_RELATIONS))
+def test_small_signal_output_at_low_frequency(name, mode, small):
+    SMALL_SIGNAL_RELATIONS[name][0](small, mode)
