@@ -9,8 +9,8 @@ of configurations that exercises every row and option of the blocks; the blocks 
 
 Everything scene-dependent is packed once into a float array ``P`` (indices below), the branches into a
 ``(K, 3)`` array of ``(mu_k, J_k, eta_k)`` and the Jacobian slots into an int array. What depends on time in
-Python (the drive waveform, a prescribed stretch history) and the electrode's remembered maximum stretch
-are passed per call as scalars.
+Python (the drive waveform and, for an ideal source's ledger, its rate; a prescribed stretch history) and
+the electrode's remembered maximum stretch are passed per call as scalars.
 
 The kernel has one compiled function per block, mirroring :mod:`dynsim.blocks`: the port current, the
 line's rows and entries, the membrane's, and the ledger rates; ``rows`` and ``jacobian`` assemble them. A
@@ -30,8 +30,8 @@ from numba import njit
  MU_A, JM_A, TP_RATIO, MU_P, S_DEAD, SIGMA_TRUE, K_SPRING_L0_FACE, LAM_SPRING,
  E_COEF, INERTIA, C_D, PRESCRIBED, HAS_INERTIA, DAMPED,
  LAW_PERC, R_SQ0, D_RATIO, T_EXP, MEMORY, AREA_DEP, K_LINE, SHARE0,
- R_S, I_LIM, LEDGER, VOLUME) = range(36)
-N_PARAMS = 36
+ R_S, I_LIM, LEDGER, VOLUME, IDEAL) = range(37)
+N_PARAMS = 37
 
 # -- indices into the Jacobian slot array (-1: entry absent in this configuration) -------------------------
 (S_L_W, S_W_L, S_W_W, S_L_L) = range(4)
@@ -65,6 +65,7 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     P[SHARE0] = line.share[0]
     P[R_S], P[I_LIM] = port.R_s, port.I_lim or 0.0
     P[LEDGER], P[VOLUME] = system.ledger, mech.volume
+    P[IDEAL] = port.ideal
     branches = np.array(system.branches, dtype=float).reshape(system.K, 3)
 
     slot = system._slot
@@ -187,12 +188,16 @@ def _line_resistance(P, lam, lam_max):
 
 @njit(cache=True)
 def _line_rows(P, y, lam, lam_max, vs, f):
-    """Charge balances of the segments into f[0:N]; returns (i0, v1, r1, sum v_j**2, electrode dissipation)."""
+    """Charge balances of the segments into f[0:N]; returns (i0, v1, r1, sum v_j**2, electrode dissipation).
+    An ideal port writes its constraint ``v_s - v1`` instead and returns i0 = 0 (``rows`` computes it)."""
     N = int(P[N_SEG])
     a = P[C0_FACTOR] / _cap(P[M_MULT], lam)
+    v1 = y[0] * a
+    if P[IDEAL] != 0.0:
+        f[0] = vs - v1
+        return 0.0, v1, 0.0, v1 * v1, 0.0
     R_line, _ = _line_resistance(P, lam, lam_max)
     r1 = P[SHARE0] * R_line
-    v1 = y[0] * a
     i0, _, _ = _port_current(P, vs, v1, r1)
     inv_C0 = 1.0 / P[C0_SEG]
     g = N / R_line if N > 1 else 0.0  # conductance of links 2..N
@@ -214,11 +219,15 @@ def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
     N, m = int(P[N_SEG]), P[M_MULT]
     c, dc = _cap(m, lam), _dcap(m, lam)
     a = P[C0_FACTOR] / c
-    R_line, dR_line = _line_resistance(P, lam, lam_max)
     v1 = y[0] * a
+    _, _, _, _, sUL, sUU, sUlo, sUup = _slot_offsets(int(P[K_BR]), N)
+    if P[IDEAL] != 0.0:  # d/dlam and d/du of v_s - u a(lam), one segment
+        vals[S[sUL]] = v1 * dc / c
+        vals[S[sUU]] = -a
+        return v1 * v1, -v1 * v1 * dc / c, a
+    R_line, dR_line = _line_resistance(P, lam, lam_max)
     _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
     inv_C0 = 1.0 / P[C0_SEG]
-    _, _, _, _, sUL, sUU, sUlo, sUup = _slot_offsets(int(P[K_BR]), N)
     g = a * N / R_line if N > 1 else 0.0  # link conductance times dv/du (links 2..N)
     dv_prev = -v1 * dc / c
     dI_in = di_dv * dv_prev + di_dr * P[SHARE0] * dR_line
@@ -332,16 +341,47 @@ def _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals):
         vals[S[S_L_L]] = dF_dlam * scale
 
 
+@njit(cache=True)
+def _held_stretch_rate(P, B, y, lam, v1, vs_rate, f):
+    """dlam/dt of a quasi-static film whose voltage an ideal source holds (blocks.membrane.stretch_rate):
+    ``-(sum_k dF/dxi_k dxi_k/dt + 2 e v dv/dt) / (dF/dlam at fixed v)``; the flow rates are in ``f``."""
+    m, iX, K = P[M_MULT], int(P[I_X]), int(P[K_BR])
+    e = P[E_COEF] * _dcap(m, lam)
+    dF_dlam = P[E_COEF] * _d2cap(m, lam) * v1 * v1
+    dF_dlam -= _stiffness(m, lam, P[MU_A], P[JM_A]) + P[TP_RATIO] * _stiffness(m, lam, P[MU_P], math.inf)
+    dF_dlam += -P[SIGMA_TRUE] * (1.0 + P[TP_RATIO]) / (lam * lam) - P[K_SPRING_L0_FACE]
+    drive = 2.0 * e * v1 * vs_rate
+    for k in range(K):
+        mu, Jm = B[k, 0], B[k, 1]
+        xi = y[iX + k] + P[LAM0]
+        le = lam / xi
+        stiff = _stiffness(m, le, mu, Jm)
+        dF_dlam -= stiff / (xi * xi)
+        drive += (stiff * lam / xi**3 + _stress(m, le, mu, Jm) / (xi * xi)) * f[iX + k]
+    return -drive / dF_dlam
+
+
 # -- the assembled system -------------------------------------------------------------------------------
 @njit(cache=True)
-def rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, f):
+def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
     """f(t, y) of ``M y' = f`` into ``f``: the rows of the line, the membrane and the ledger.
 
-    ``vs`` source voltage [V]; ``lam_p``, ``dlam_p`` prescribed stretch and rate (prescribed loads only);
-    ``lam_max`` the electrode's remembered maximum stretch."""
+    ``vs`` source voltage [V] and ``vs_rate`` its rate [V/s] (read only by an ideal source's ledger);
+    ``lam_p``, ``dlam_p`` prescribed stretch and rate (prescribed loads only); ``lam_max`` the electrode's
+    remembered maximum stretch."""
     lam = y[int(P[I_L])] + P[LAM0]
     i0, v1, r1, sum_v2, d_el = _line_rows(P, y, lam, lam_max, vs, f)
     F, s_e, s_el, s_br, d_visc, w = _membrane_rows(P, B, y, lam, sum_v2, lam_p, f)
+    if P[LEDGER] != 0.0 and P[IDEAL] != 0.0:
+        # the ideal port's current: d(C(lam) v_s)/dt with the stretch rate of the membrane's row
+        m = P[M_MULT]
+        if P[PRESCRIBED] != 0.0:
+            lam_rate = dlam_p
+        elif P[HAS_INERTIA] != 0.0 or P[DAMPED] != 0.0:
+            lam_rate = f[int(P[I_L])]
+        else:
+            lam_rate = _held_stretch_rate(P, B, y, lam, v1, vs_rate, f)
+        i0 = P[N_SEG] * P[C0_SEG] * (_dcap(m, lam) * lam_rate * vs + _cap(m, lam) * vs_rate) / P[C0_FACTOR]
     if P[LEDGER] != 0.0:  # section 9: the rates of the energy quadratures (system.LEDGER order)
         q = int(P[I_Q])
         mV = P[M_MULT] * P[VOLUME]
@@ -360,9 +400,9 @@ def rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, f):
 
 
 @njit(cache=True)
-def residual(t, y, yp, mass, vs, lam_p, dlam_p, lam_max, P, B, res):
+def residual(t, y, yp, mass, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, res):
     """IDA's residual ``M yp - f`` into ``res``."""
-    rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, res)
+    rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, res)
     for i in range(len(res)):
         res[i] = mass[i] * yp[i] - res[i]
 

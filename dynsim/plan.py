@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis.quasistatic import solve_quasistatic
+from .errors import SceneError
 from .scene import Scene
 from .solve import Tolerances
 from .system import DeaSystem
@@ -127,6 +128,16 @@ def make_plan(scene: Scene) -> Plan:
     inertia = mb.inertia and not prescribed
     decisions.append(Decision("inertia", "on" if inertia else "off",
                               "prescribed stretch" if prescribed else "scene membrane.inertia"))
+    if scene.drive.series_resistance_ohm == 0.0 and scene.electrodes.sheet_resistance_ohm_per_sq == 0.0:
+        if a.kind in ("small_signal", "large_signal", "blocking"):
+            raise SceneError("drive.series_resistance_ohm", 0.0,
+                             f"> 0 for analysis.kind = '{a.kind}' on ideal electrodes: the linear model of an ideal "
+                             "voltage source is not implemented (transients support it)")
+        quasi_static = not inertia and mb.damping_Pa_s == 0.0
+        decisions.append(Decision("drive", "ideal source: charge algebraic",
+                                  "series resistance 0 on ideal electrodes: the charge follows C(lam) v_s(t)"
+                                  + ("; with the quasi-static film, the stretch too (the equilibrium curve in time)"
+                                     if quasi_static else "")))
     decisions.append(Decision("energy ledger", "on" if a.ledger else "off", "scene analysis.ledger"))
     n_states = N + len(scene.elastomer.branches) + 2 + (6 if a.ledger else 0)
     if a.linear_solver != "auto":
@@ -169,6 +180,13 @@ def make_plan(scene: Scene) -> Plan:
             for b in scene.elastomer.branches)
         instantaneous = mech.maxwell_coefficient(lam0) * V_peak**2 / max(k_inst, 1e-30)
         swing = max(min(relaxed, 3.0 * instantaneous), 1e-4 * lam0)
+        # a start away from rest swings from there
+        ini = scene.initial
+        if ini.kind == "state" and ini.stretch is not None:
+            swing = max(swing, abs(ini.stretch - lam0))
+        elif ini.kind == "biased_equilibrium":
+            V0 = abs(Waveform(scene.drive)(0.0) if ini.voltage_V is None else ini.voltage_V)
+            swing = max(swing, abs(float(np.interp(V0, v_branch, lam_branch)) - lam0))
     decisions.append(Decision("stretch swing", f"{swing:.3g}",
                               "relaxed equilibrium at the peak drive voltage, at most 3 x the unrelaxed response"))
     return Plan(N, lumped, inertia, a.ledger, storage, events, pull_in, swing, decisions=decisions)

@@ -184,6 +184,29 @@ class Events:
 
 
 @dataclass
+class Initial:
+    """The state of a transient at t = 0 (MODEL.md sections 1-6), by name; :mod:`dynsim.initial` maps it onto
+    the solver's layout. ``rest``: relaxed at the rest stretch, uncharged (an ideal source charges the film to
+    v_s(0)). ``biased_equilibrium``: the relaxed equilibrium held at ``voltage_V`` (branches relaxed, no current,
+    at rest). ``state``: the values given, the others at their defaults."""
+
+    kind: str = param("rest", choices=("rest", "biased_equilibrium", "state"),
+                      doc="rest, the relaxed equilibrium at a bias voltage, or the state given below")
+    stretch: float | None = param(None, lo=0.0, lo_open=True, kind=float,
+                                  doc="state: the stretch lambda1 (default: the rest stretch)")
+    stretch_rate_per_s: float | None = param(None, unit="1/s", lo=-1e9, hi=1e9, kind=float,
+                                             doc="state: dlambda1/dt, with inertia only (default 0)")
+    voltage_V: float | None = param(None, unit="V", lo=-1e6, hi=1e6, kind=float,
+                                    doc="biased_equilibrium: the bias (default: the source at t = 0); state: the "
+                                        "voltage across the film, every electrode segment at it (default 0)")
+    charge_C: float | None = param(None, unit="C", lo=-1.0, hi=1.0, kind=float,
+                                   doc="state: the total charge, spread for uniform segment voltages "
+                                       "(instead of voltage_V)")
+    viscous_stretches: list = param(factory=list, kind=list,
+                                    doc="state: xi_k of each Maxwell branch (default: the rest stretch)")
+
+
+@dataclass
 class Outputs:
     """What to write."""
 
@@ -194,6 +217,7 @@ class Outputs:
 SECTIONS: dict[str, type] = {
     "device": Device, "elastomer": Elastomer, "electrodes": Electrodes, "drive": Drive,
     "load": Load, "membrane": Membrane, "analysis": Analysis, "events": Events, "outputs": Outputs,
+    "initial": Initial,
 }
 _NESTED = {"elastomer": {"branches": Branch}}
 _PRESETS = {"elastomer": materials.ELASTOMERS, "electrodes": materials.ELECTRODES}
@@ -214,6 +238,7 @@ class Scene:
     analysis: Analysis = field(default_factory=Analysis)
     events: Events = field(default_factory=Events)
     outputs: Outputs = field(default_factory=Outputs)
+    initial: Initial = field(default_factory=Initial)
 
     def __post_init__(self) -> None:
         for key, cls in SECTIONS.items():
@@ -231,6 +256,7 @@ class Scene:
             branches.append(b)
         self.elastomer.branches = branches
         _check_consistency(self)
+        _check_initial(self)
 
     # -- construction ---------------------------------------------------------------------------------------
     @classmethod
@@ -349,3 +375,64 @@ def _check_consistency(s: Scene) -> None:
     for q in s.outputs.quantities:
         if not isinstance(q, str):
             raise SceneError("outputs.quantities", q, "names of outputs (strings)")
+
+
+# -- the [initial] section --------------------------------------------------------------------------------
+_INITIAL_KEYS = ("stretch", "stretch_rate_per_s", "voltage_V", "charge_C", "viscous_stretches")
+_INITIAL_ALLOWED = {"rest": (), "biased_equilibrium": ("voltage_V",), "state": _INITIAL_KEYS}
+_INITIAL_WHY = {"rest": "the film starts relaxed at its rest stretch, uncharged",
+                "biased_equilibrium": "the relaxed equilibrium at initial.voltage_V fixes it"}
+
+
+def gent_domain(Jm: float, mode) -> tuple[float, float]:
+    """(lo, hi): the stretches with ``I1 - 3 < Jm`` (0 and inf for neo-Hookean), both sides of 1."""
+    if math.isinf(Jm):
+        return 0.0, INF
+    lo, hi = 1e-3, 1.0
+    while mode.I1(lo) - 3.0 < Jm:
+        lo *= 0.5
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if mode.I1(mid) - 3.0 < Jm else (mid, hi)
+    return hi, gent_lock_stretch(Jm, mode)
+
+
+def _check_initial(s: Scene) -> None:
+    """The checks of ``[initial]`` that need no solution: which keys each kind takes, the domain of the
+    stretch and of the viscous stretches, a rate only with inertia, no stretch where the scene fixes it.
+    :mod:`dynsim.initial` checks the rest with the state resolved (elastic stretches of the branches inside
+    their locks, consistency with an ideal source)."""
+    ini, mode = s.initial, MODES[s.device.mode]
+    for key in _INITIAL_KEYS:
+        value = getattr(ini, key)
+        if value not in (None, []) and key not in _INITIAL_ALLOWED[ini.kind]:
+            raise SceneError(f"initial.{key}", value, f"omitted when initial.kind = '{ini.kind}' "
+                                                      f"({_INITIAL_WHY[ini.kind]})")
+    if ini.voltage_V is not None and ini.charge_C is not None:
+        raise SceneError("initial.charge_C", ini.charge_C, "omitted when initial.voltage_V is given (one of them)")
+    held = s.load.kind in ("clamp", "prescribed")
+    if ini.stretch is not None:
+        lo, hi = gent_domain(s.elastomer.lock_Jm, mode)
+        if not lo < ini.stretch < hi:
+            raise SceneError("initial.stretch", ini.stretch, f"{lo:.6g} < stretch < {hi:.6g} (the Gent lock of "
+                                                             f"lock_Jm = {s.elastomer.lock_Jm:g} in {s.device.mode} mode)")
+        if held:
+            lam_p = s.load.stretch if s.load.kind == "clamp" else float(s.load.stretches[0])
+            if ini.stretch != lam_p:
+                raise SceneError("initial.stretch", ini.stretch, f"{lam_p:g} or omitted: the {s.load.kind} load "
+                                                                 "holds the stretch at t = 0")
+        elif not s.membrane.inertia and s.membrane.damping_Pa_s == 0.0:
+            raise SceneError("initial.stretch", ini.stretch, "omitted for a quasi-static film (membrane.inertia = "
+                                                             "false, damping_Pa_s = 0): the force balance fixes it")
+    if ini.stretch_rate_per_s is not None and (held or not s.membrane.inertia):
+        raise SceneError("initial.stretch_rate_per_s", ini.stretch_rate_per_s,
+                         "omitted without inertia (membrane.inertia = false, or a clamp or prescribed load): "
+                         "the stretch rate is not a state")
+    K = len(s.elastomer.branches)
+    if ini.viscous_stretches:
+        if len(ini.viscous_stretches) != K:
+            raise SceneError("initial.viscous_stretches", ini.viscous_stretches,
+                             f"a list of {K} stretches, one per Maxwell branch (elastomer.branches)")
+        ini.viscous_stretches = [check_value(f"initial.viscous_stretches[{k}]", x, Spec(kind=float, lo=0.0,
+                                                                                       lo_open=True))
+                                 for k, x in enumerate(ini.viscous_stretches)]

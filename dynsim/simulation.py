@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .initial import start_vector
 from .plan import make_plan
 from .result import TransientResult
-from .scene import Scene
+from .scene import Initial, Scene
 from .solve import integrate
 from .system import DeaSystem
 
@@ -32,13 +33,17 @@ class Simulation:
         el = s._electrical(t, lam, u)
         return el["v"][0] + el["r1"] * el["I"][0]
 
-    def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | None = None,
+    def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | Initial | dict | None = None,
             t_end: float | None = None) -> TransientResult:
         """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
 
         ``output_times`` [s] (default: ``analysis.output_points`` uniform samples) are where IDA returns the
-        solution, interpolated by IDA itself. ``y0`` starts from a given state (default: rest) and ``t_end``
-        [s] overrides ``analysis.t_end_s``."""
+        solution, interpolated by IDA itself. ``y0`` is the start (default: the scene's ``[initial]``): an
+        :class:`~dynsim.scene.Initial` or a dict of its keys, or a vector in ``system.layout`` (checked:
+        length and an admissible state, else SceneError naming ``y0``). ``t_end`` [s] overrides
+        ``analysis.t_end_s``."""
+        if y0 is not None:
+            y0 = start_vector(self.system, y0)
         a = self.scene.analysis
         t_end = a.t_end_s if t_end is None else t_end
         if output_times is None:

@@ -6,7 +6,8 @@ uses the same ``M`` and ``df/dy``.
 
 State layout (``StateLayout`` names every slot with its unit):
 
-    u_j             segment charge over the segment's initial capacitance, q_j / C0 [V] (section 6)
+    u_j             segment charge over the segment's initial capacitance, q_j / C0 [V] (section 6);
+                    algebraic for an ideal source on ideal electrodes (it follows C(lam) v_s(t))
     lam - lam0      stretch deviation (MODEL.md sections 1, 4); offset so the tolerance acts on the swing
     w               dlam/dt [1/s], only with inertia
     xi_k - lam0     viscous stretches of the Maxwell branches (section 3)
@@ -23,6 +24,10 @@ The system assembles the layout, the Jacobian pattern, the events and the energy
 The solver evaluates the rows and the Jacobian through :mod:`dynsim.kernel`, one compiled call of the same
 equations (``rhs``, ``jac_values``, ``residual``); ``rhs_blocks`` and ``jac_values_blocks`` evaluate them
 block by block, the specification that the kernel is tested against.
+
+The start (:meth:`DeaSystem.initial_state`) is the scene's ``[initial]`` section mapped onto the layout by
+:mod:`dynsim.initial`; :meth:`DeaSystem.consistent` solves the algebraic rows for the algebraic states and
+:meth:`DeaSystem.consistent_derivative` gives the ``y'`` that goes with them.
 """
 
 from __future__ import annotations
@@ -98,10 +103,12 @@ class DeaSystem:
         self.line = LineGeometry(segments, lumped, mech.L0, mech.W0, mech.n, mode)
         self.waveform = Waveform(scene.drive)
         self.port = SourcePort(self.waveform, scene.drive.series_resistance_ohm, scene.drive.current_limit_A)
-        if self.port.R_s == 0.0 and self.sheet.R_sq0 == 0.0:
-            raise SceneError("drive.series_resistance_ohm", 0.0,
-                             "> 0 when the electrodes are ideal (sheet resistance 0): an ideal voltage source on "
-                             "a capacitor has no dynamics to integrate")
+        # an ideal source on ideal electrodes imposes the film's voltage: the charge row is algebraic
+        self.ideal_source = self.port.ideal = self.port.R_s == 0.0 and self.sheet.R_sq0 == 0.0
+        if self.ideal_source and self.port.I_lim is not None:
+            raise SceneError("drive.current_limit_A", self.port.I_lim,
+                             "omitted for an ideal source on ideal electrodes (series and sheet resistance 0): "
+                             "a current limit acts through a resistance")
         self.c0 = float(mode.cap(self.lam0))
         self.C0 = float(mech.capacitance(self.lam0)) / segments  # initial segment capacitance [F]
 
@@ -161,12 +168,66 @@ class DeaSystem:
         return sorted(pts)
 
     # -- initial state --------------------------------------------------------------------------------------
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Film relaxed at rest with no charge; yp consistent with it."""
-        y0 = np.zeros(self.n)
-        self.lam_max = self.lam0
-        yp0 = self.rhs(0.0, y0) * self.mass
-        return y0, yp0
+    def initial_state(self, initial=None) -> tuple[np.ndarray, np.ndarray]:
+        """(y, y') at t = 0 of a start (:class:`~dynsim.scene.Initial`, a dict of its keys, or None: the
+        scene's ``[initial]`` section), consistent with the algebraic rows; sets the electrode's remembered
+        maximum stretch. Raises SceneError naming the ``initial.*`` key of an inadmissible start."""
+        from .initial import start_state
+
+        y = start_state(self, self.scene.initial if initial is None else initial)
+        return y, self.consistent_derivative(0.0, y)
+
+    def consistent(self, t: float, y: np.ndarray, max_iter: int = 50) -> tuple[np.ndarray, bool]:
+        """``y`` with its algebraic states solved from the algebraic rows (Newton, the differential states
+        held); returns (y, converged). A state that already meets them comes back unchanged."""
+        y = np.array(y, float)
+        alg = np.array(self.algebraic_idx, dtype=np.intp)
+        if not len(alg):
+            return y, True
+        for _ in range(max_iter):
+            g = self.rhs(t, y)[alg]
+            J = self.jacobian_dense(t, y)[np.ix_(alg, alg)]
+            try:
+                step = np.linalg.solve(J, g)
+            except np.linalg.LinAlgError:
+                return y, False
+            if not np.all(np.isfinite(step)):
+                return y, False
+            scale = np.maximum(np.abs(y[alg]), 1.0)
+            if np.max(np.abs(step) / scale) < 1e-14:
+                return y, True
+            y_new = y.copy()
+            y_new[alg] -= step
+            # keep the stretch inside its domain: halve a step that crosses the lock or goes below 0
+            lam_new = y_new[self.iL] + self.lam0
+            for _ in range(60):
+                if lam_new > 0.0 and self.mech.mode.I1(lam_new) - 3.0 < self.mech.Jm_a:
+                    break
+                y_new[alg] = 0.5 * (y_new[alg] + y[alg])
+                lam_new = y_new[self.iL] + self.lam0
+            y = y_new
+            if np.max(np.abs(step) / scale) < 1e-12:
+                return y, True
+        return y, False
+
+    def consistent_derivative(self, t: float, y: np.ndarray) -> np.ndarray:
+        """y' at a consistent state: the rows' rates on the differential states; on the algebraic ones the
+        derivative of the algebraic rows, ``dg/dy_a y_a' = -(dg/dt + dg/dy_d y_d')`` (dg/dt a forward
+        difference: the side the integration goes)."""
+        f = self.rhs(t, y)
+        yp = f * self.mass
+        alg = np.array(self.algebraic_idx, dtype=np.intp)
+        if not len(alg):
+            return yp
+        h = 1e-7 * self.scene.analysis.t_end_s
+        g_t = (self.rhs(t + h, y)[alg] - f[alg]) / h
+        J = self.jacobian_dense(t, y)
+        diff = np.nonzero(self.mass)[0]
+        try:
+            yp[alg] = np.linalg.solve(J[np.ix_(alg, alg)], -(g_t + J[np.ix_(alg, diff)] @ yp[diff]))
+        except np.linalg.LinAlgError:
+            pass  # a singular algebraic block (at a fold): IDA starts from y'_a = 0
+        return yp
 
     # -- the shared context -------------------------------------------------------------------------------
     def _unpack(self, y):
@@ -185,18 +246,23 @@ class DeaSystem:
         v = ctx.el["v"]
         ctx.mean_v2 = float(np.dot(v, v)) / self.N
         ctx.stresses = self.membrane.stresses(ctx.lam, ctx.xi, ctx.mean_v2)
+        if self.ideal_source:  # the port's current is the rate of C(lam) v_s: it needs the stretch rate
+            rate = self.membrane.stretch_rate(t, ctx, voltage_rate=self.waveform.rate(t))
+            ctx.el["I"][0] = self.electrode.charging_current(t, ctx.lam, rate)
         return ctx
 
     def force_partials(self, lam: float, xi: list, el: dict):
         return self.membrane.force_partials(lam, xi, el, self.N)
 
     # -- f(t, y) ------------------------------------------------------------------------------------------
-    def _time_inputs(self, t: float) -> tuple[float, float, float]:
-        """(v_s, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel."""
+    def _time_inputs(self, t: float) -> tuple[float, float, float, float]:
+        """(v_s, dv_s/dt, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel (dv_s/dt only where an
+        ideal source's ledger reads it)."""
+        vs_rate = self.waveform.rate(t) if self.ideal_source and self.ledger else 0.0
         if self.prescribed:
             lam_p, rate = self.prescribed_stretch(t)
-            return self.waveform(t), float(lam_p[0]), float(rate[0])
-        return self.waveform(t), 0.0, 0.0
+            return self.waveform(t), vs_rate, float(lam_p[0]), float(rate[0])
+        return self.waveform(t), vs_rate, 0.0, 0.0
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """f(t, y) of ``M y' = f`` (compiled, :mod:`dynsim.kernel`)."""
@@ -211,12 +277,12 @@ class DeaSystem:
     def residual_function(self):
         """:meth:`residual` as a closure over its constants: IDA calls it ~10^3-10^4 times per run and every
         attribute look-up is ~5 % of a call."""
-        if self.prescribed:
+        if self.prescribed or (self.ideal_source and self.ledger):
             return self.residual
         res_k, mass, P, B, vs, el = kernel.residual, self.mass, self._P, self._B, self.waveform, self.electrode
 
         def residual(t, y, yp, res):
-            res_k(t, y, yp, mass, vs(t), 0.0, 0.0, el.lam_max, P, B, res)
+            res_k(t, y, yp, mass, vs(t), 0.0, 0.0, 0.0, el.lam_max, P, B, res)
 
         return residual
 

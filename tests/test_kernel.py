@@ -11,6 +11,8 @@ from dynsim.system import DeaSystem
 BRANCHES = [{"shear_modulus_Pa": 40e3, "relaxation_time_s": 0.05, "lock_Jm": 30.0},
             {"shear_modulus_Pa": 20e3, "relaxation_time_s": 0.5}]
 PERCOLATION = {"law": "percolation", "sheet_resistance_ohm_per_sq": 1e5, "density_ratio": 3.0}
+IDEAL = {"sheet_resistance_ohm_per_sq": 0.0}
+IDEAL_DRIVE = {"series_resistance_ohm": 0.0}
 
 CASES = {
     "inertia_damped_percolation_memory": dict(membrane={"inertia": True, "damping_Pa_s": 3.0},
@@ -36,6 +38,17 @@ CASES = {
     # random states stretch the mat past its threshold: both sides clip X at the same floor
     "past_percolation_threshold": dict(electrodes={**PERCOLATION, "density_ratio": 1.02, "memory": False}),
     "ideal_electrodes": dict(electrodes={"sheet_resistance_ohm_per_sq": 0.0}, analysis={"segments": 1}),
+    # an ideal source on ideal electrodes: the charge row is algebraic, the ledger's current d(C v_s)/dt reads
+    # the stretch rate of each kind of membrane row (state, damper, prescribed, quasi-static force balance)
+    "ideal_source_inertia": dict(electrodes=IDEAL, drive=IDEAL_DRIVE, analysis={"segments": 1},
+                                 load={"spring_N_per_m": 20.0, "true_stress_Pa": 5e3}),
+    "ideal_source_damped": dict(electrodes=IDEAL, drive=IDEAL_DRIVE, analysis={"segments": 1},
+                                membrane={"inertia": False, "damping_Pa_s": 5.0}),
+    "ideal_source_quasi_static": dict(mode="pure_shear", electrodes=IDEAL, drive=IDEAL_DRIVE,
+                                      analysis={"segments": 1}, membrane={"inertia": False},
+                                      load={"spring_N_per_m": 20.0, "true_stress_Pa": 5e3}),
+    "ideal_source_clamp": dict(electrodes=IDEAL, drive=IDEAL_DRIVE, analysis={"segments": 1},
+                               load={"kind": "clamp", "stretch": 1.2}),
 }
 
 

@@ -11,6 +11,11 @@ voltage is ``v1``, through the series resistance ``R_s`` plus the first link of 
 
 The limiter is a smooth saturation: ``i0 = i_lin`` for ``|i_lin| << I_lim`` and ``|i0| -> I_lim`` beyond.
 A switching converter (a later block) replaces this port with a circuit of its own states.
+
+An *ideal* port (``R_s = 0`` on ideal electrodes, sheet resistance 0, so ``r1 = 0``) has no current law: it
+imposes the voltage, ``0 = v_s(t) - v1`` (an algebraic row of the line), and its current is whatever keeps
+it there, the rate of the charge ``i0 = d(C(lam) v_s)/dt = C'(lam) dlam/dt v_s + C(lam) dv_s/dt``. This is
+the standard voltage-driven lumped model (e.g. Sheng et al. 2014); no stiff dummy resistance.
 """
 
 from __future__ import annotations
@@ -67,6 +72,48 @@ class Waveform:
         else:  # function
             shape = float(self._user(t))
         return d.bias_V + shape
+
+    def rate(self, t: float) -> float:
+        """dv_s/dt [V/s] at ``t``; at a corner the slope of the piece that ends there (the left limit): IDA
+        steps onto every breakpoint from the left before it restarts, so the residual at ``t = b`` belongs
+        to the segment that ends at ``b``."""
+        d = self.drive
+        w = d.waveform
+        if w == "dc":
+            return 0.0
+        if w in ("step", "ramp"):
+            return d.amplitude_V / d.rise_s if 0.0 < t - d.start_s <= d.rise_s else 0.0
+        if w == "sine":
+            omega = 2.0 * math.pi * d.frequency_Hz
+            return d.amplitude_V * omega * math.cos(omega * t)
+        if w == "square":
+            if t <= d.start_s:
+                return 0.0
+            T = 1.0 / d.frequency_Hz
+            tr = min(d.rise_s, 0.25 * T)
+            high = d.duty * T
+            x = (t - d.start_s) % T
+            x = T if x == 0.0 else x  # the end of a period belongs to it
+            if x <= tr:
+                return 2.0 * d.amplitude_V / tr
+            if high < x <= high + tr:
+                return -2.0 * d.amplitude_V / tr
+            return 0.0
+        if w == "staircase":
+            if t <= d.start_s:
+                return 0.0
+            x = t - d.start_s
+            k = math.ceil(x / d.step_duration_s) - 1  # the stair whose interval (k dur, (k + 1) dur] holds t
+            return d.step_V / d.rise_s if k < d.steps and x - k * d.step_duration_s <= d.rise_s else 0.0
+        if w == "pwl":
+            tp, vp = self._pwl_t, self._pwl_v
+            k = int(np.searchsorted(tp, t, side="left")) - 1  # tp[k] < t <= tp[k + 1]
+            if k < 0 or k >= len(tp) - 1:
+                return 0.0
+            return float((vp[k + 1] - vp[k]) / (tp[k + 1] - tp[k]))
+        # a user function: central difference on a step relative to the time and the edge scale
+        h = 1e-6 * max(abs(t), d.rise_s)
+        return (self(t + h) - self(t - h)) / (2.0 * h)
 
     def _trapezoid(self, t: float) -> float:
         """Square/PWM between -1 and +1 with linear edges of rise_s: high for duty * period."""
@@ -131,13 +178,19 @@ class SourcePort:
     """The Thevenin port ``i0(t, v1, r1)`` of the module docstring, with its partial derivatives.
 
     A block without states: it offers the current into the first electrode segment and its energy terms.
-    A switching converter replaces it with a block that has states and rows of its own."""
+    A switching converter replaces it with a block that has states and rows of its own. An ``ideal`` port
+    (module docstring) offers the voltage constraint instead of a current."""
 
     name = "drive"
 
     waveform: Waveform
     R_s: float
     I_lim: float | None
+    ideal: bool = False  # R_s = 0 on ideal electrodes: the port imposes v1 = v_s(t)
+
+    def constraint(self, t: float, v1):
+        """The ideal port's algebraic row ``v_s(t) - v1`` [V]."""
+        return self.waveform(t) - v1
 
     def current(self, t: float, v1: float, r1: float) -> tuple[float, float, float]:
         """Return ``(i0, di0/dv1, di0/dr1)`` [A, S, A/ohm]."""
@@ -156,12 +209,12 @@ class SourcePort:
         g = 1.0 / root**3  # d i0 / d i_lin
         return i0, g * di_dv, g * di_dr
 
-
     def breakpoints(self, t_end: float) -> list[float]:
         return self.waveform.breakpoints(t_end)
 
     def powers(self, t: float, ctx) -> dict:
-        """Source power and the dissipation between source and tab [W] (MODEL.md section 9)."""
+        """Source power and the dissipation between source and tab [W] (MODEL.md section 9). The current is
+        the line's ``I[0]`` (for an ideal port the rate of the charge, which the system fills in)."""
         el = ctx.el
         vs = self.waveform(t)
         i0 = el["I"][0]

@@ -16,6 +16,11 @@ into ``N`` equal segments whose centres sit at ``(j - 1/2) L / N``, so the first
 first centre, is half a segment (``R / 2N``) and the others are ``R / N``. This midpoint ladder has the
 low-frequency series resistance ``R (1/3 + 1/(6 N**2))``: second order in ``1/N`` towards the line's
 ``R/3`` (MODEL.md section 6). The ``lumped`` model is one segment with link ``R/3``, exact at low frequency.
+
+Ideal source on ideal electrodes (``R_s = 0``, ``R_sq = 0``; one segment): the charge balance has no
+current to integrate. The row becomes the port's algebraic constraint ``0 = v_s(t) - u a(lam)`` [V]
+(``a = c(lam0)/c(lam)``, mass 0): the charge follows ``C(lam) v_s(t)``, and the current into the film is
+its rate (:meth:`ElectrodeLineBlock.charging_current`), which the ledger's source power uses.
 """
 
 from __future__ import annotations
@@ -123,13 +128,18 @@ class ElectrodeLineBlock:
         self.lam_max = sheet.lam_dep  # remembered maximum stretch, updated after each accepted step
         # the remembered maximum is the one state updated between steps: only then must the solver step in Python
         self.needs_step_hook = sheet.law == "percolation" and sheet.memory and sheet.R_sq0 > 0
+        self.ideal = port.ideal  # the charge is algebraic: it follows C(lam) v_s(t) (module docstring)
 
     def declare(self, lay) -> None:
-        self.sU = lay.add("segment_charge_over_C0", "V", True, self.N)
+        self.sU = lay.add("segment_charge_over_C0", "V", not self.ideal, self.N)
 
     # -- shared quantities ----------------------------------------------------------------------------
     def electrical(self, t: float, lam: float, u: np.ndarray) -> dict:
-        """Segment voltages, link resistances and currents at one state (lam a float, u a 1-D array)."""
+        """Segment voltages, link resistances and currents at one state (lam a float, u a 1-D array).
+
+        An ideal port's current is not a function of the state: ``I[0]`` is left 0 here and the system
+        sets it to :meth:`charging_current` once the stretch rate is known; ``di0_dv1`` and ``di0_dr1``
+        (the port's current law) do not exist for it."""
         mode, line, N = self.mode, self.line, self.N
         c, dc = mode.cap(lam), mode.dcap(lam)
         a = self.c0 / c  # dv/du
@@ -137,14 +147,20 @@ class ElectrodeLineBlock:
         R_sq, dR_sq = self.sheet(lam, max(self.lam_max, lam))
         R_line, dR_line = line.line_resistance(R_sq, dR_sq, lam)
         r1 = line.share[0] * R_line  # the other links are R_line / N each (link_resistances)
-        i0, di0_dv1, di0_dr1 = self.port.current(t, v[0], r1)
-        I = np.empty(N + 1)
-        I[0] = i0
+        I = np.zeros(N + 1)
+        el = dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r1=r1, I=I)
+        if self.ideal:
+            return el
+        I[0], el["di0_dv1"], el["di0_dr1"] = self.port.current(t, v[0], r1)
         if N > 1:
             I[1:N] = (v[:-1] - v[1:]) * (N / R_line)  # links 2..N are R / N each
-        I[N] = 0.0
-        return dict(c=c, dc=dc, a=a, v=v, R_line=R_line, dR_line=dR_line, r1=r1, I=I,
-                    di0_dv1=di0_dv1, di0_dr1=di0_dr1)
+        return el
+
+    def charging_current(self, t: float, lam, lam_rate) -> float:
+        """An ideal port's current ``d(C(lam) v_s)/dt = N C0 (c'(lam) dlam/dt v_s + c(lam) dv_s/dt) / c(lam0)``
+        [A] (module docstring of :mod:`dynsim.blocks.drive`)."""
+        w = self.port.waveform
+        return self.N * self.C0 * (self.mode.dcap(lam) * lam_rate * w(t) + self.mode.cap(lam) * w.rate(t)) / self.c0
 
     def link_resistances(self, el: dict) -> np.ndarray:
         """r_k of every link [ohm], from the tab (link 1) to the last segment."""
@@ -152,6 +168,9 @@ class ElectrodeLineBlock:
 
     # -- rows -----------------------------------------------------------------------------------------
     def rhs(self, ctx, f: np.ndarray) -> None:
+        if self.ideal:
+            f[self.sU.start] = self.port.constraint(ctx.t, ctx.el["v"][0])  # algebraic: v1 = v_s(t) [V]
+            return
         I = ctx.el["I"]
         f[self.sU] = (I[:-1] - I[1:]) / self.C0  # in through link j, out through link j + 1
 
@@ -174,6 +193,10 @@ class ElectrodeLineBlock:
     def jac(self, ctx, vals: np.ndarray) -> None:
         el, N = ctx.el, self.N
         v, a, I = el["v"], el["a"], el["I"]
+        if self.ideal:  # d/dlam and d/du of v_s - u a(lam), one segment
+            vals[self._ix_U_L[0]] = v[0] * el["dc"] / el["c"]
+            vals[self._ix_U_U[0]] = -a
+            return
         r = self.link_resistances(el)
         dv_dlam = -v * el["dc"] / el["c"]
         dRl = el["dR_line"]

@@ -65,28 +65,47 @@ class MembraneBlock:
         s_load, s_e, s_el, s_k = ctx.stresses
         return s_load + s_e - s_el - sum(s_k)
 
-    def stretch_rate(self, t: float, ctx):
+    def stretch_rate(self, t: float, ctx, voltage_rate: float | None = None):
+        """dlam/dt [1/s]: a state (inertia), the damper's (F / c_d), the prescribed history's, or, for a
+        quasi-static film whose voltage an ideal source holds and moves at ``voltage_rate`` [V/s], the rate
+        that keeps the force balance ``F(lam, xi, v) = 0``:
+        ``dlam/dt = -(sum_k dF/dxi_k dxi_k/dt + 2 e v dv/dt) / (dF/dlam at fixed v)``. Else None."""
         if self.prescribed:
             return self.prescribed_stretch(t)[1][0]
         if self.inertia:
             return ctx.w
-        return self.net_force(ctx) / self.mech.c_d if self.damped else None
+        if self.damped:
+            return self.net_force(ctx) / self.mech.c_d
+        if voltage_rate is None:
+            return None
+        mech, lam, xi = self.mech, ctx.lam, ctx.xi
+        dF_dlam_v, dF_dxi = self._slopes_at_fixed_voltage(lam, xi, ctx.mean_v2)
+        xi_rate = [con.branch_flow_rate(mech.mode, lam, x, mu, J, eta) for x, (mu, J, eta) in zip(xi, self.branches)]
+        v = math.sqrt(ctx.mean_v2)  # one segment: the film's voltage
+        drive = float(np.dot(dF_dxi, xi_rate)) + 2.0 * mech.maxwell_coefficient(lam) * v * voltage_rate
+        return -drive / dF_dlam_v
 
-    def force_partials(self, lam: float, xi: list, el: dict, N: int):
-        """(dF/dlam, dF/du_j, dF/dxi_k) of the net force [Pa], with the line's shared quantities ``el``."""
+    def _slopes_at_fixed_voltage(self, lam: float, xi: list, mean_v2: float):
+        """(dF/dlam at fixed segment voltages, dF/dxi_k) of the net force [Pa]."""
         mech = self.mech
-        v, a = el["v"], el["a"]
-        dv_dlam = -v * el["dc"] / el["c"]
-        e, de = mech.maxwell_coefficient(lam), mech.maxwell_coefficient_slope(lam)
-        dF_dlam = (0.0 if self.prescribed else mech.load_stiffness(lam)) + de * float(np.dot(v, v)) / N \
-            + e * 2.0 * float(np.dot(v, dv_dlam)) / N - mech.elastic_stiffness(lam)
-        dF_du = e * 2.0 * v * a / N
+        dF_dlam = (0.0 if self.prescribed else mech.load_stiffness(lam)) \
+            + mech.maxwell_coefficient_slope(lam) * mean_v2 - mech.elastic_stiffness(lam)
         dF_dxi = np.zeros(self.K)
         for k, (mu, J, _) in enumerate(self.branches):
             lam_e = lam / xi[k]
             stiff = con.nominal_stiffness(mech.mode, lam_e, mu, J)
             dF_dlam -= stiff / xi[k] ** 2
             dF_dxi[k] = stiff * lam / xi[k] ** 3 + con.nominal_stress(mech.mode, lam_e, mu, J) / xi[k] ** 2
+        return dF_dlam, dF_dxi
+
+    def force_partials(self, lam: float, xi: list, el: dict, N: int):
+        """(dF/dlam, dF/du_j, dF/dxi_k) of the net force [Pa], with the line's shared quantities ``el``."""
+        v, a = el["v"], el["a"]
+        dv_dlam = -v * el["dc"] / el["c"]  # at fixed charge
+        e = self.mech.maxwell_coefficient(lam)
+        dF_dlam_v, dF_dxi = self._slopes_at_fixed_voltage(lam, xi, float(np.dot(v, v)) / N)
+        dF_dlam = dF_dlam_v + e * 2.0 * float(np.dot(v, dv_dlam)) / N
+        dF_du = e * 2.0 * v * a / N
         return dF_dlam, dF_du, dF_dxi
 
     # -- rows -----------------------------------------------------------------------------------------
