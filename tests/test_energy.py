@@ -37,3 +37,25 @@ def test_ledger_closes_for_prescribed_stretch_with_viscous_work():
     led = Simulation(sc).run().ledger()
     assert led["relative_residual"] < 1e-4
     assert led["viscous_dissipation_J"] > 0 and led["work_on_load_J"] != 0
+
+
+def test_ledger_residual_falls_as_tolerance_tightens_with_an_ideal_source():
+    """An ideal source on ideal electrodes (the charge algebraic, the source power v_s d(C v_s)/dt) driving a
+    damped quasi-static film with a Maxwell branch: the balance closes, better at tighter tolerance."""
+    from dynsim.scene import Scene
+
+    sc = Scene.from_dict({
+        "device": {"layer_thickness_m": 50e-6, "length_m": 0.01, "width_m": 0.01},
+        "elastomer": {"shear_modulus_Pa": 50e3, "lock_Jm": 40.0, "relative_permittivity": 4.0,
+                      "branches": [{"shear_modulus_Pa": 40e3, "relaxation_time_s": 0.05}]},
+        "electrodes": {"sheet_resistance_ohm_per_sq": 0.0},
+        "drive": {"waveform": "sine", "bias_V": 600.0, "amplitude_V": 300.0, "frequency_Hz": 20.0,
+                  "series_resistance_ohm": 0.0},
+        "membrane": {"inertia": False, "damping_Pa_s": 5.0},
+        "analysis": {"kind": "transient", "t_end_s": 0.1, "segments": 1},
+    })
+    leds = [Simulation(sc.replace(analysis={"rtol": rtol})).run().ledger() for rtol in (1e-5, 1e-7, 1e-9)]
+    res = [led["relative_residual"] for led in leds]
+    assert res[2] < res[0] / 10 and res[2] < 1e-6, res
+    assert leds[2]["viscous_dissipation_J"] > 0 and leds[2]["damping_dissipation_J"] > 0
+    assert leds[2]["electrode_dissipation_J"] == 0.0

@@ -121,18 +121,19 @@ def test_charge_on_an_open_circuit_settles_at_the_charge_controlled_equilibrium(
     assert r["terminal_voltage_V"][-1] == pytest.approx(q[-1] / capacitance(lam_eq), rel=1e-6)
 
 
-def test_film_at_its_source_voltage_draws_no_current():
-    """A clamped film (stretch 1.2) started with every segment at 600 V, the source at 600 V behind 10 kOhm
-    and a line of 8 segments: no current, no change, charge ``C(1.2) 600``."""
+@pytest.mark.parametrize("given", ["voltage_V", "charge_C"])
+def test_film_at_its_source_voltage_draws_no_current(given):
+    """A clamped film (stretch 1.2) started with every segment at 600 V (or with the charge ``C(1.2) 600``
+    spread over them), the source at 600 V behind 10 kOhm and a line of 8 segments: no current, no change."""
     V = 600.0
     sc = film(load={"kind": "clamp", "stretch": 1.2}, drive={"amplitude_V": V},
-              initial={"kind": "state", "voltage_V": V})
+              initial={"kind": "state", given: V if given == "voltage_V" else capacitance(1.2) * V})
     r = Simulation(sc).run()
     assert np.max(np.abs(r["current_A"])) < 1e-12 * V / 1e4
     assert np.max(np.abs(r.segment_voltages_V() - V)) < 1e-10 * V
     assert r["charge_C"][0] == pytest.approx(capacitance(1.2) * V, rel=1e-12)
     # the same film started uncharged does draw the charging current (the check can fail)
-    r0 = Simulation(sc.replace(initial={"kind": "rest", "voltage_V": None})).run()
+    r0 = Simulation(sc.replace(initial={"kind": "rest", given: None})).run()
     assert np.max(r0["current_A"]) > 0.01 * V / 1e4
 
 
