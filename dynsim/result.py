@@ -171,7 +171,11 @@ class TransientResult:
         }
         sinks = sum(v for k, v in out.items() if k != "source_energy_J")
         residual = out["source_energy_J"] - sinks
-        scale = max(abs(out["source_energy_J"]), max(abs(v) for v in out.values()), 1e-300)
+        # relative to the largest energy that moved, or that was stored at the start (a run from a charged
+        # start in which nothing moves would otherwise divide rounding by rounding); the elastic energy at the
+        # start is left out: it holds the prestretch, which the run does not exchange
+        stored0 = max(float(ends["electrostatic_energy_J"][0]), float(ends["kinetic_energy_J"][0]))
+        scale = max(max(abs(v) for v in out.values()), stored0, 1e-300)
         out["residual_J"] = residual
         out["relative_residual"] = abs(residual) / scale
         return out

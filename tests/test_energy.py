@@ -59,3 +59,22 @@ def test_ledger_residual_falls_as_tolerance_tightens_with_an_ideal_source():
     assert res[2] < res[0] / 10 and res[2] < 1e-6, res
     assert leds[2]["viscous_dissipation_J"] > 0 and leds[2]["damping_dissipation_J"] > 0
     assert leds[2]["electrode_dissipation_J"] == 0.0
+
+
+def test_ledger_of_a_run_in_which_nothing_moves_is_closed_not_undefined():
+    """From the biased equilibrium at the source voltage nothing is exchanged: the residual is rounding, and
+    relative to the energy stored at the start (Q**2 / 2C) it must read as closed, not as 0/0."""
+    from dynsim.scene import Scene
+
+    sc = Scene.from_dict({
+        "device": {"layer_thickness_m": 50e-6},
+        "elastomer": {"shear_modulus_Pa": 1e5, "relative_permittivity": 4.0},
+        "drive": {"waveform": "dc", "amplitude_V": 500.0, "series_resistance_ohm": 1e3},
+        "initial": {"kind": "biased_equilibrium"},
+        "analysis": {"kind": "transient", "t_end_s": 1e-3, "segments": 4}})
+    r = Simulation(sc).run()
+    led = r.ledger()
+    stored = r["electrostatic_energy_J"][0]
+    assert stored > 1e-9  # charged at the start
+    assert abs(led["source_energy_J"]) < 1e-9 * stored
+    assert led["relative_residual"] < 1e-8
