@@ -211,30 +211,52 @@ class ElectrodeLineBlock:
         return float(np.sum(0.5 * self.C0 * u * v))
 
     # -- SPICE (docs/spice.md) ------------------------------------------------------------------------
-    def spice(self, sub, lam, mech, sheet, lam0: float) -> tuple[list[str], object]:
-        """Write the line into PySpice SubCircuit ``sub``: behavioural charge-form capacitors (returned as raw
-        lines), link B sources, and the peak follower of the remembered maximum stretch. ``lam``, ``mech``
-        and ``sheet`` are symbolic (dynsim.spice.expr); returns the raw lines and <v**2> as a symbol."""
-        from ..spice.expr import Sym, num
+    def spice(self, net, lam, mech, sheet, line, lam0):
+        """Write the line into ``net`` (:class:`dynsim.spice.netlist.Netlist`): charge-form capacitors, the
+        link sources and the peak follower of the remembered maximum stretch. ``lam`` and ``lam0`` are the
+        stretch and rest-stretch symbols; ``mech``, ``sheet`` and ``line`` are this line's laws with symbolic
+        parameters (their capacitance and resistance print as ``.func`` s). Returns <v**2> (node ``vsq``)."""
+        from ..spice.expr import Sym
 
         N = self.N
-        lam_max = lam
-        if self.needs_step_hook:
-            sub.C("m", "m", sub.gnd, 1)
-            sub.BehavioralSource("m", sub.gnd, "m", current_expression=f"{num(PEAK_FOLLOWER_RATE)}*max(v(x)-v(m),0)")
-            lam_max = Sym(f"({num(lam0)}+v(m))")
-        C_seg = mech.capacitance(lam) / N
-        R_sq, _ = sheet(lam, lam_max)
-        R_line, _ = self.line.line_resistance(R_sq, 0.0, lam)
+        ideal = not isinstance(sheet.R_sq0, Sym) and sheet.R_sq0 == 0.0
+        if ideal:  # one segment at the tab voltage (the plan allows no other with ideal electrodes)
+            R_line = None
+        elif self.needs_step_hook:
+            net.comment("remembered maximum stretch lam0+v(m): peak follower (dynsim updates it after each step)")
+            net.element("Cm m 0 1")
+            net.element(f"Bm 0 m i={PEAK_FOLLOWER_RATE:g}*max(v(x)-v(m),0)")
+            net.element("Rmleak m x", PEAK_LEAK_OHM)
+            rline = net.func("rline", ("l", "lm"), lambda l, lm: line.line_resistance(sheet(l, lm)[0], 0.0, l)[0],
+                             "line resistance [ohm] at stretch l after a maximum stretch lm (MODEL.md 5)")
+            R_line = rline(lam, lam0 + Sym("v(m)"))
+        else:
+            rline = net.func("rline", ("l",), lambda l: line.line_resistance(sheet(l, l)[0], 0.0, l)[0],
+                             "line resistance [ohm] at stretch l: both electrodes in series, layers in parallel")
+            R_line = rline(lam)
+        segments = f"{N} segments" if N > 1 else "1 segment"
+        cseg = net.func("cseg", ("l",), lambda l: mech.capacitance(l) / N,
+                        f"capacitance of one of the {segments} [F] at stretch l (MODEL.md 1, 6)")
+        net.comment(f"electrode line: {segments} in charge form Q = C(lam) v, links from the tab")
         nodes = ["tab"] + [f"v{k}" for k in range(1, N + 1)]
-        raw = []
         for k in range(1, N + 1):
-            raw.append(f"C{k} v{k} ret Q={{({C_seg})*v(v{k},ret)}}")
-            r_k = self.line.share[k - 1] * R_line
-            sub.BehavioralSource(f"l{k}", nodes[k - 1], nodes[k],
-                                 current_expression=f"v({nodes[k - 1]},{nodes[k]})/({r_k})")
-        mean_v2 = Sym("(" + "+".join(f"v(v{k},ret)*v(v{k},ret)" for k in range(1, N + 1)) + f")/{N}")
-        return raw, mean_v2
+            a, b = nodes[k - 1], nodes[k]
+            net.element(f"C{k}", b, "ret", f"Q={{{cseg(lam) * Sym(f'v({b},ret)')}}}")
+            if R_line is None:
+                net.element(f"Vl{k}", a, b, "DC 0")
+                continue
+            share = self.line.share[k - 1]  # link k is share * R_line: write 16/rline, not rline*0.0625
+            inv = round(1.0 / share)
+            i = Sym(f"v({a},{b})") * inv / R_line if inv * share == 1.0 else Sym(f"v({a},{b})") / (share * R_line)
+            net.element(f"Bl{k}", a, b, f"i={i}")
+        v2 = sum((Sym(f"v(v{k},ret)") ** 2 for k in range(1, N + 1)), 0.0)
+        net.comment("mean squared segment voltage <v^2> [V^2] (the Maxwell stress is e(lam) <v^2>)")
+        net.element("Bvsq vsq 0", f"v={v2 / N}")
+        return Sym("v(vsq)")
 
 
 PEAK_FOLLOWER_RATE = 1e8  # 1/s: the SPICE peak follower of the remembered maximum stretch
+# from the peak follower's node to the stretch node: at DC the maximum is the stretch (a unique .op, as
+# dynsim's operating point has it; without it Newton fails at the follower's kink), and a transient forgets
+# a maximum over 1e12 s
+PEAK_LEAK_OHM = 1e12

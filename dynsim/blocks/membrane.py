@@ -207,43 +207,74 @@ class MembraneBlock:
         return U
 
     # -- SPICE (docs/spice.md) ------------------------------------------------------------------------
-    def spice(self, sub, lam, mean_v2, mech_sym, lam_t=None, lam_s=None) -> None:
-        """Write the force balance and the branches into PySpice SubCircuit ``sub`` as an analog computer,
-        in units of mu_a, from the same stresses as the residual evaluated on symbols (``mech_sym``: the
-        mechanics with a symbolic permittivity)."""
+    def spice(self, net, lam, mean_v2, mech, branches, lam0, lam_t=None, lam_s=None) -> None:
+        """Write the force balance and the branches into ``net`` (:class:`dynsim.spice.netlist.Netlist`) as
+        an analog computer in units of mu_a. ``mech`` is the mechanics with symbolic parameters whose stresses
+        print as ``.func`` s; ``branches`` the symbolic ``(mu_k, J_k, tau_k)``; ``lam``, ``lam0`` and
+        ``mean_v2`` symbols. The laws are the residual's (constitutive module, :class:`Mechanics`); the net
+        force is :meth:`net_force`."""
         from ..spice.expr import Sym, num
 
-        lam0 = self.lam0
-        sym = MembraneBlock(mech_sym, lam0, self.branches, self.inertia, self.prescribed)
-        xis = [Sym(f"({num(lam0)}+v(xi{k}))") for k in range(self.K)]
-        s_load, s_e, s_el, s_k = sym.stresses(lam, xis, mean_v2)
+        xis = [lam0 + Sym(f"v(xi{k})") for k in range(self.K)]
+        laws, s_k, flows = {}, [], []
+        for k, (mu, J, tau) in enumerate(branches):
+            gent = isinstance(J, Sym) or math.isfinite(J)
+            if gent not in laws:  # one definition for all branches of a kind
+                laws[gent] = _spice_branch_laws(net, mech.mode, gent)
+            stress, flow = laws[gent]
+            lock = (J,) if gent else ()
+            s_k.append(stress(lam, xis[k], mu, *lock))
+            flows.append(flow(lam, xis[k], mu, *lock, tau))
+        s_e = mech.maxwell_coefficient(lam) * mean_v2
+        s_el = mech.elastic_stress(lam)
         s_branches = sum(s_k, 0.0)
-        mech = self.mech
+        face = net.param("face", mech.face_area, "loaded face W0 layers H [m^2]")
         if self.prescribed:
-            pts = " ".join(f"{num(t)} {num(v - lam0)}" for t, v in zip(lam_t, lam_s))
-            sub.V("x", "x", sub.gnd, f"DC 0 PWL({pts})" if len(lam_t) > 1 else "DC 0")
-            # the force the clamp exerts on the face W0 n H [N], as a voltage
-            react = (s_el + s_branches - s_e) * mech.face_area
-            sub.BehavioralSource("react", "react", sub.gnd, voltage_expression=str(react))
+            net.comment("prescribed stretch: lam0+v(x) follows the source; v(react) is the clamp force [N]")
+            if len(lam_t) > 1:  # a history: numbers (offsets from its start, self.lam0)
+                pts = " ".join(f"{num(t)} {num(v - self.lam0)}" for t, v in zip(lam_t, lam_s))
+                net.element("Vx x 0", f"DC 0 PWL({pts})")
+            else:
+                net.element("Vx x 0 DC 0")
+            net.element("Breact react 0", f"v={(s_el + s_branches - s_e) * face}")
         else:
-            F = s_load + s_e - s_el - s_branches
-            F_scaled = f"(({F})+v(force)/{num(mech.face_area)})/{num(mech.mu_a)}"
+            F = mech.load_stress(lam) + s_e - s_el - s_branches  # net_force
+            F_scaled = (F + Sym("v(force)") / face) / mech.mu_a
+            net.comment("force balance in units of mu (MODEL.md 4): node x = stretch - lam0")
             if self.inertia:
-                sub.C("w", "w", sub.gnd, mech.inertia / mech.mu_a)
-                if mech.c_d > 0:
-                    sub.R("d", "w", sub.gnd, mech.mu_a / mech.c_d)
-                sub.BehavioralSource("F", sub.gnd, "w", current_expression=F_scaled)
-                sub.C("x", "x", sub.gnd, 1)
-                sub.BehavioralSource("x", sub.gnd, "x", current_expression="v(w)")
+                inertia = net.param("minert", mech.inertia, "inertia coefficient rho L0^2/kappa + mass L0/face [kg/m]")
+                net.element("Cw w 0", f"{{{inertia / mech.mu_a}}}")
+                net.element("Gd w 0 w 0", f"{{{mech.c_d / mech.mu_a}}}")
+                net.element("BF 0 w", f"i={F_scaled}")
+                net.element("Cx x 0 1")
+                net.element("Bx 0 x i=v(w)")
             else:
                 if self.damped:
-                    sub.C("x", "x", sub.gnd, mech.c_d / mech.mu_a)
-                sub.BehavioralSource("F", sub.gnd, "x", current_expression=F_scaled)
-            sub.R("leak", "x", sub.gnd, LEAK_OHM)
-        for k, (mu, J, eta) in enumerate(self.branches):
-            sub.C(f"xi{k}", f"xi{k}", sub.gnd, 1)
-            flow = con.branch_flow_rate(mech.mode, lam, xis[k], mu, J, eta)
-            sub.BehavioralSource(f"xi{k}", sub.gnd, f"xi{k}", current_expression=str(flow))
+                    net.element("Cx x 0", f"{{{mech.c_d / mech.mu_a}}}")
+                net.element("BF 0 x", f"i={F_scaled}")
+            net.element("Rleak x 0", LEAK_OHM)
+        for k, flow in enumerate(flows):
+            net.comment(f"viscous branch {k + 1}: node xi{k} = xi_{k + 1} - lam0, its flow rule (MODEL.md 3)")
+            net.element(f"Cxi{k} xi{k} 0 1")
+            net.element(f"Bxi{k} 0 xi{k}", f"i={flow}")
+
+
+def _spice_branch_laws(net, mode, gent: bool):
+    """The branch stress and flow rule (constitutive module) as ``.func`` s of the stretch l, the viscous
+    stretch z, the modulus g, the Gent lock jl (Gent branches only) and the relaxation time tc."""
+    if gent:
+        stress = net.func("sbrg", ("l", "z", "g", "jl"), lambda l, z, g, jl: con.branch_stress(mode, l, z, g, jl),
+                          "Maxwell branch stress [Pa]: stretch l, viscous stretch z, modulus g, Gent lock jl")
+        flow = net.func("flowg", ("l", "z", "g", "jl", "tc"),
+                        lambda l, z, g, jl, tc: con.branch_flow_rate(mode, l, z, g, jl, g * tc),
+                        "its flow rule dz/dt [1/s], relaxation time tc")
+    else:
+        stress = net.func("sbr", ("l", "z", "g"), lambda l, z, g: con.branch_stress(mode, l, z, g, math.inf),
+                          "Maxwell branch stress [Pa]: stretch l, viscous stretch z, modulus g (neo-Hookean)")
+        flow = net.func("flow", ("l", "z", "g", "tc"),
+                        lambda l, z, g, tc: con.branch_flow_rate(mode, l, z, g, math.inf, g * tc),
+                        "its flow rule dz/dt [1/s], relaxation time tc")
+    return stress, flow
 
 
 LEAK_OHM = 1e12  # on the SPICE stretch node: a unique .op, with a 1e12 s time constant
