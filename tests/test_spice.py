@@ -29,6 +29,37 @@ def test_ida_and_ngspice_agree_on_every_example_scene(name):
     assert len(c.time_s) > 500
 
 
+# every block and load the exporter writes, beyond the example scenes (short runs, coarse ngspice steps)
+BLOCK_VARIANTS = {
+    "ideal electrodes, spring, mass, true stress": dict(
+        electrodes={"sheet_resistance_ohm_per_sq": 0.0}, analysis={"segments": 1},
+        load={"prestretch": None, "spring_N_per_m": 50.0, "mass_kg": 1e-3, "true_stress_Pa": 2e3}),
+    "pure shear, percolation with memory, stiff electrodes, coverage, Gent branch": dict(
+        device={"mode": "pure_shear"},
+        electrodes={"preset": "cnt_mat", "sheet_resistance_ohm_per_sq": 1e5, "thickness_m": 1e-6,
+                    "shear_modulus_Pa": 1e6, "capacitance_factor": 0.9},
+        elastomer={"branches": [{"shear_modulus_Pa": 2e4, "relaxation_time_s": 0.01, "lock_Jm": 80.0},
+                                {"shear_modulus_Pa": 1e4, "relaxation_time_s": 0.1}]}),
+    "quasi-static damped, dead load, lumped line": dict(
+        membrane={"inertia": False, "damping_Pa_s": 5.0}, load={"prestretch": None, "dead_load_N": 0.5},
+        analysis={"segments": 1, "electrode_model": "lumped"}),
+    "quasi-static algebraic": dict(membrane={"inertia": False}),
+    "prescribed stretch history": dict(load={"kind": "prescribed", "prestretch": None, "times_s": [0, 3e-3, 6e-3],
+                                             "stretches": [1.5, 1.8, 1.6]}),
+}
+
+
+@pytest.mark.parametrize("variant", BLOCK_VARIANTS)
+def test_ida_and_ngspice_agree_on_every_block_the_export_writes(variant):
+    from dynsim.spice.export import SpiceSettings
+
+    scene = builtin.load("vhb_step").replace(analysis={"t_end_s": 6e-3, "segments": 4}).replace(
+        **BLOCK_VARIANTS[variant])
+    c = crosscheck(scene, settings=SpiceSettings(max_step_s=1e-5))
+    assert c.max_rel_dev_stretch < 1e-3, c.summary()
+    assert c.max_rel_dev_current < 1e-2, c.summary()
+
+
 _NUM = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 
 
@@ -324,10 +355,11 @@ def test_force_pin_is_a_dead_load_in_newtons_and_may_be_left_open():
 def test_subckt_has_short_lines_a_header_and_no_repeated_numbers(name):
     from dynsim.spice.export import LINE_MAX, subckt_parameters
 
-    system = planned_system(builtin.load(name))
+    scene = builtin.load(name)
+    system = planned_system(scene)
     text = subckt_text(system)
     lines = text.splitlines()
-    assert max(len(ln) for ln in lines) <= LINE_MAX < 200
+    assert max(len(ln) for ln in [*lines, *export_netlist(scene).splitlines()]) <= LINE_MAX < 200
     header = [ln for ln in lines if ln.startswith("*")][:40]
     for pin in ("tab", "ret", "lam", "force"):
         assert any(re.match(rf"\*\s+{pin}\s+\S", ln) for ln in header), pin

@@ -44,7 +44,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..blocks.drive import Waveform
-from ..errors import SpiceError
+from ..errors import SceneError, SpiceError
 from ..mechanics import Mechanics
 from ..scene import Scene
 from ..system import DeaSystem
@@ -117,7 +117,7 @@ def subckt_parameters(system: DeaSystem) -> list[SubcktParameter]:
     if system.inertia:
         out += [P("rho", el.density_kg_per_m3, "kg/m^3", "elastomer.density_kg_per_m3", "density"),
                 P("kappa", mb.kappa, "-", "membrane.kappa", "inertia shape factor (12: centre fixed)")]
-    if system.inertia or system.damped:
+    if (system.inertia or system.damped) and not system.prescribed:
         out.append(P("cd", mb.damping_Pa_s, "Pa s", "membrane.damping_Pa_s", "linear damping c_d"))
     for k, b in enumerate(el.branches, 1):
         out += [P(f"mu{k}", b.shear_modulus_Pa, "Pa", f"elastomer.branches[{k - 1}].shear_modulus_Pa",
@@ -135,7 +135,7 @@ def subckt_parameters(system: DeaSystem) -> list[SubcktParameter]:
                     P("pexp", ed.exponent, "-", "electrodes.exponent", "percolation exponent t")]
     if ed.capacitance_factor != 1.0:
         out.append(P("kc", ed.capacitance_factor, "-", "electrodes.capacitance_factor", "partial-coverage factor"))
-    if ed.thickness_m > 0:
+    if ed.thickness_m > 0 and (ed.shear_modulus_Pa > 0 or (ld.kind == "force" and ld.true_stress_Pa != 0)):
         out.append(P("tp", ed.thickness_m, "m", "electrodes.thickness_m", "thickness of one electrode layer"))
     if ed.shear_modulus_Pa > 0:
         out.append(P("mup", ed.shear_modulus_Pa, "Pa", "electrodes.shear_modulus_Pa", "electrode modulus"))
@@ -227,7 +227,7 @@ def _header(system: DeaSystem, params: list[SubcktParameter]) -> list[str]:
         "*   lam    output: V(lam) is the stretch lambda1 [1 V = stretch 1]",
         "*   force  input: V(force) is an extra force on the face W0*layers*H, like a dead load [1 V = 1 N];",
         "*          may be left open (0 N): tied to ground inside through 1e12 ohm",
-        f"* Parameters (SI units; defaults are the scene's; override on the X line, e.g.",
+        "* Parameters (SI units; defaults are the scene's; override on the X line, e.g.",
         f"*   X1 tab 0 lam force {name} layers=2 H=0.5e-3, or with alterparam {name} layers=2 + reset)",
     ]
     w = max(len(f"{p.name}={num(p.value)}") for p in params)
@@ -235,12 +235,14 @@ def _header(system: DeaSystem, params: list[SubcktParameter]) -> list[str]:
         lines.append(f"*   {p.name + '=' + num(p.value):<{w}}  {'[' + p.unit + ']':<9} {p.meaning} ({p.key})")
     lines += [f"* Internal nodes are offsets from the rest stretch lam0 = {rest} at zero voltage: start a",
               "* transient from rest with 'uic'. Which terms exist was decided at the scene's values.",
-              "* Internal: v(x) = stretch - lam0, v(w) = stretch rate [1/s], v(xi<k>) = viscous stretch - lam0,",
-              "* v(v<j>) = segment voltages [V], v(react) = clamp force [N]."]
+              "* Internal nodes: v(x) = stretch - lam0, v(v<j>) = segment voltages [V], v(vsq) = their mean square",
+              "* [V^2]" + (", v(w) = stretch rate [1/s]" if system.inertia else "")
+              + (", v(xi<k>) = viscous stretch - lam0" if system.K else "")
+              + (", v(react) = force of the clamp on the film [N]" if system.prescribed else "") + "."]
     return lines
 
 
-def subckt_netlist(system: DeaSystem) -> tuple[list[str], Netlist]:
+def _subckt(system: DeaSystem) -> tuple[list[str], Netlist]:
     """(header and ``.subckt`` line, the body) of the actuator's parameterised subckt."""
     scene = system.scene
     _check_expressible(scene)
@@ -248,7 +250,7 @@ def subckt_netlist(system: DeaSystem) -> tuple[list[str], Netlist]:
     p = {q.name: Sym(q.name, value=float(q.value)) for q in params}
     net = Netlist()
     for q in params:
-        net._claim(q.name)
+        net.reserve(q.name)
     mech = Mechanics.from_scene(_symbolic_scene(scene, p))  # the same constructor, on symbols
     mode = Functions(net, mech.mode, _MODE_FUNCS)
     form = _rest_stretch_form(system)
@@ -282,7 +284,7 @@ def subckt_netlist(system: DeaSystem) -> tuple[list[str], Netlist]:
 def subckt_text(system: DeaSystem) -> str:
     """The actuator's parameterised ``.subckt ... .ends`` block with its header, to include in a user's own
     circuit (docs/spice.md)."""
-    head, net = subckt_netlist(system)
+    head, net = _subckt(system)
     name = subckt_name(system.scene)
     return "\n".join([*head, *net.lines(), f".ends {name}"]) + "\n"
 
@@ -343,16 +345,12 @@ def _default_max_step(scene: Scene, t_end: float) -> float:
     return h
 
 
-def _dc_bias(scene: Scene) -> float:
-    from ..analysis.frequency import dc_bias
-
-    return dc_bias(scene)
-
-
 def small_signal_deck(system: DeaSystem, f_start: float, f_stop: float, points_per_decade: int = 20) -> str:
     """The deck's ``.ac`` about its operating point: the source at the drive's DC value with ``AC 1``, the film
     relaxed there (ngspice's ``.op``), ``points_per_decade`` log-spaced frequencies [Hz]."""
-    bias = _dc_bias(system.scene)
+    from ..analysis.frequency import dc_bias
+
+    bias = dc_bias(system.scene)
     return _deck(system, f".ac about the {num(bias)} V bias", f"DC {num(bias)} AC 1",
                  [_options(SpiceSettings()), f".ac dec {int(points_per_decade)} {num(f_start)} {num(f_stop)}"])
 
@@ -362,8 +360,6 @@ def ac_deck(system: DeaSystem) -> str:
     (``.ac dec`` has a whole number of points per decade; dynsim's grid is ``frequency_points`` log-spaced)."""
     a = system.scene.analysis
     if not a.f_stop_Hz > a.f_start_Hz:
-        from ..errors import SceneError
-
         raise SceneError("analysis.f_stop_Hz", a.f_stop_Hz, f"> analysis.f_start_Hz = {a.f_start_Hz:g} Hz")
     decades = math.log10(a.f_stop_Hz / a.f_start_Hz)
     ppd = max(1, math.ceil((a.frequency_points - 1) / decades - 1e-9))

@@ -73,7 +73,8 @@ class Netlist:
         self.elements: list[str] = []
         self._names: set[str] = set()
 
-    def _claim(self, name: str) -> None:
+    def reserve(self, name: str) -> None:
+        """Claim ``name`` (ngspice names are case-insensitive): a second definition of it raises."""
         if not _IDENT.match(name) or name.lower() in self._names:
             raise ValueError(f"netlist name {name!r} is not a new identifier")
         self._names.add(name.lower())
@@ -87,7 +88,7 @@ class Netlist:
         value = expr.value if symbolic else float(expr)
         if value is None:
             raise ValueError(f".param {name} would depend on node voltages: {expr}")
-        self._claim(name)
+        self.reserve(name)
         if doc:
             self.definitions.append(f"* {doc}")
         self.definitions.extend(wrap(f".param {name}={{{expr}}}" if symbolic else f".param {name}={num(expr)}"))
@@ -105,7 +106,7 @@ class Netlist:
             return lambda *_: const
         if len(args) == 1 and body.s == args[0]:
             return lambda x: x  # the identity (e.g. lambda1/lambda2 in pure shear)
-        self._claim(name)
+        self.reserve(name)
         if doc:
             self.definitions.append(f"* {doc}")
         self.definitions.extend(wrap(f".func {name}({','.join(args)}) {{{body}}}"))
