@@ -1,19 +1,48 @@
 """Command line: ``dynsim run``, ``dynsim netlist``, ``dynsim crosscheck``, ``dynsim scenes``, ``dynsim keys``.
 
-Exit status: 0 success, 2 bad scene or bad arguments (nothing is written), 1 a run that failed (for example a
-solver failure, whose message names the time, the state and a hint).
+Exit status (docs/cli.md): 0 success; 2 a bad scene or a bad argument, reported before anything is solved
+or written, naming the key or argument, its value and what is valid; 1 a run that failed (a solver failure
+names the time, the state and a hint); 130 and 143 interrupted by SIGINT or SIGTERM. Whatever the status,
+an output holds a complete run or what it held before (:class:`dynsim.report.OutputDir`).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
-from pathlib import Path
+import threading
+from contextlib import contextmanager
+from typing import Iterator
 
 from . import builtin
 from .errors import DynsimError, SceneError
 from .params import describe_fields
+from .report import ArgumentError
 from .scene import SECTIONS, Branch
+
+
+def _output_path(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a path: give a directory or file name (not empty)")
+    return text
+
+
+def _timeout(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: a number of seconds, 0 < value < inf")
+    return value
+
+
+_SCENE_HELP = ("a scene file (.toml; .json: a summary.json, whose parameters repeat its run) or a built-in scene "
+               "name; an argument is a file if it ends in .toml or .json or is an existing file")
+_OUT_HELP = ("output directory: new, empty, or the output of an earlier dynsim run, which is replaced as a whole "
+             "when the new run succeeds")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -24,27 +53,33 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run the analysis a scene asks for and write its data, plots and summary.json",
-                       description="Run SCENE (a TOML file, or the name of a built-in scene from 'dynsim scenes'). "
-                                   "Writes DIR/summary.json (scalar results and the resolved parameters), CSV files "
-                                   "with units in the column names, and PNG plots. A bad scene exits with status 2 "
-                                   "and writes nothing.")
-    r.add_argument("scene", help="scene TOML file or built-in scene name")
-    r.add_argument("--out", "-o", required=True, type=Path, help="output directory (created if missing)")
+                       description="Run SCENE (a TOML file, a summary.json to repeat its run, or the name of a built-in "
+                                   "scene from 'dynsim scenes'). Writes DIR/summary.json (scalar results, the resolved "
+                                   "parameters, versions and scene source), CSV files with units in the column names, "
+                                   "and PNG plots, all at once when the run succeeds. A bad scene or argument exits "
+                                   "with status 2 and writes nothing. See docs/cli.md.")
+    r.add_argument("scene", help=_SCENE_HELP)
+    r.add_argument("--out", "-o", required=True, type=_output_path, help=_OUT_HELP)
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     nl = sub.add_parser("netlist", help="export a scene as an ngspice netlist (complete deck or the .subckt)",
                         description="Write SCENE as an ngspice netlist of the same model: a complete deck that runs "
                                     "the scene's drive (.tran from rest), or with --subckt only the actuator's "
                                     ".subckt (pins: tab ret lam force) for your own circuits. See docs/spice.md.")
-    nl.add_argument("scene", help="scene TOML file or built-in scene name")
-    nl.add_argument("-o", "--output", required=True, type=Path, help="netlist file to write (.cir)")
+    nl.add_argument("scene", help=_SCENE_HELP)
+    nl.add_argument("-o", "--output", required=True, type=_output_path,
+                    help="netlist file to write (.cir), written whole or not at all; '-' writes to standard output")
     nl.add_argument("--subckt", action="store_true", help="write only the .subckt block")
     cc = sub.add_parser("crosscheck", help="run IDA and ngspice on the same scene and compare them",
                         description="Run SCENE (a transient) through dynsim's IDA core and through ngspice on the "
                                     "exported deck; write both traces (crosscheck.csv), deviation plots and "
                                     "summary.json key 'crosscheck' (max_rel_dev_stretch, max_rel_dev_current, wall "
                                     "times, ngspice settings).")
-    cc.add_argument("scene", help="scene TOML file or built-in scene name")
-    cc.add_argument("--out", "-o", required=True, type=Path, help="output directory")
+    cc.add_argument("scene", help=_SCENE_HELP)
+    cc.add_argument("--out", "-o", required=True, type=_output_path, help=_OUT_HELP)
+    cc.add_argument("--timeout", type=_timeout, default=900.0, metavar="SECONDS",
+                    help="longest ngspice run (default 900 s); from 32 segments on, a short calibration run "
+                         "estimates ngspice's time first (printed to stderr) and a run estimated to exceed the "
+                         "timeout is refused")
     sub.add_parser("scenes", help="list the built-in example scenes",
                    description="List the built-in example scenes with their descriptions and file paths.")
     k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
@@ -79,52 +114,63 @@ def _cmd_keys(section: str | None, markdown: bool = False) -> int:
     return 0
 
 
-def _load(args):
+def _guarded(args, action, failure: str):
+    """Load the scene and run ``action(scene, source)``: status 2 on a bad scene or argument (nothing
+    written), 1 on a failed run, else 0 with the scene and the action's result."""
+    from .analysis.crosscheck import NgspiceCostError
+
     try:
-        scene = builtin.load(args.scene)
+        scene, source = builtin.load_source(args.scene)
         if getattr(args, "no_plots", False):
             scene.outputs.plots = False
-        return scene
+        return 0, scene, action(scene, source)
     except SceneError as exc:
         print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
-        return None
-
-
-def _guarded(args, action, failure: str):
-    """Load the scene and run ``action(scene)``: exit 2 on a bad scene (nothing written), 1 on a failed run."""
-    scene = _load(args)
-    if scene is None:
-        return 2, None, None
-    try:
-        return 0, scene, action(scene)
-    except SceneError as exc:
-        print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
-        return 2, scene, None
+    except ArgumentError as exc:
+        print(f"dynsim: {exc}", file=sys.stderr)
+    except NgspiceCostError as exc:  # refused before ngspice started: the argument is what to change
+        err = ArgumentError("--timeout", args.timeout, f"at least ngspice's estimated time, {exc.estimate_s:.0f} s",
+                            f"{exc.detail}; raise --timeout or lower analysis.segments")
+        print(f"dynsim: {err}", file=sys.stderr)
     except DynsimError as exc:
         print(f"dynsim: {failure}: {exc}", file=sys.stderr)
-        return 1, scene, None
+        return 1, None, None
+    return 2, None, None
 
 
 def _cmd_netlist(args) -> int:
     from .plan import planned_system
+    from .report import OutputFile
     from .spice.export import export_netlist, subckt_text
 
-    def export(scene):
-        return subckt_text(planned_system(scene)) if args.subckt else export_netlist(scene)
+    def export(scene, source):
+        text = subckt_text(planned_system(scene)) if args.subckt else export_netlist(scene)
+        return text if text.endswith("\n") else text + "\n"
 
-    status, _, text = _guarded(args, export, f"cannot export {args.scene}")
-    if status:
+    if args.output == "-":
+        status, _, text = _guarded(args, export, f"cannot export {args.scene}")
+        if not status:
+            sys.stdout.write(text)
         return status
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text if text.endswith("\n") else text + "\n")
-    print(f"dynsim: wrote {args.output}")
-    return 0
+
+    def export_to_file(scene, source):
+        with OutputFile(args.output, "--output") as tmp:  # the path is checked before the export
+            tmp.write_text(export(scene, source))
+
+    status, _, _ = _guarded(args, export_to_file, f"cannot export {args.scene}")
+    if not status:
+        print(f"dynsim: wrote {args.output}")
+    return status
 
 
 def _cmd_crosscheck(args) -> int:
     from .jobs import run_crosscheck
 
-    status, scene, summary = _guarded(args, lambda sc: run_crosscheck(sc, args.out), "crosscheck failed")
+    def log(line: str) -> None:
+        print(f"dynsim: {line}", file=sys.stderr, flush=True)
+
+    status, scene, summary = _guarded(
+        args, lambda sc, src: run_crosscheck(sc, args.out, args.timeout, src, args.argv, log), "crosscheck failed")
     if status:
         return status
     s = summary["crosscheck"]
@@ -138,7 +184,7 @@ def _cmd_crosscheck(args) -> int:
 def _cmd_run(args) -> int:
     from .jobs import run_scene
 
-    status, scene, summary = _guarded(args, lambda sc: run_scene(sc, args.out), "run failed")
+    status, scene, summary = _guarded(args, lambda sc, src: run_scene(sc, args.out, src, args.argv), "run failed")
     if status:
         return status
     print(f"dynsim: {scene.name} ({scene.analysis.kind}) -> {args.out}/summary.json")
@@ -155,17 +201,50 @@ def _cmd_run(args) -> int:
     return 0
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised as an exception so that temporary files and directories are removed on the way out.
+
+    A BaseException, as KeyboardInterrupt is: library code that catches ``Exception`` does not swallow it."""
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While the CLI runs, SIGTERM raises :class:`Terminated` (the previous handler is restored after)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated(signum)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
-    if args.command == "scenes":
-        return _cmd_scenes()
-    if args.command == "keys":
-        return _cmd_keys(args.section, args.markdown)
-    if args.command == "netlist":
-        return _cmd_netlist(args)
-    if args.command == "crosscheck":
-        return _cmd_crosscheck(args)
-    return _cmd_run(args)
+    args.argv = argv
+    with _sigterm_raises():
+        try:
+            if args.command == "scenes":
+                return _cmd_scenes()
+            if args.command == "keys":
+                return _cmd_keys(args.section, args.markdown)
+            if args.command == "netlist":
+                return _cmd_netlist(args)
+            if args.command == "crosscheck":
+                return _cmd_crosscheck(args)
+            return _cmd_run(args)
+        except KeyboardInterrupt:
+            print("dynsim: interrupted (SIGINT); outputs are as they were before the run", file=sys.stderr)
+            return 130
+        except Terminated:
+            print("dynsim: terminated (SIGTERM); outputs are as they were before the run", file=sys.stderr)
+            return 143
 
 
 if __name__ == "__main__":

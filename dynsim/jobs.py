@@ -1,15 +1,20 @@
-"""Jobs: run the analysis a scene asks for and write its files. One function per analysis kind."""
+"""Jobs: run the analysis a scene asks for and write its files. One function per analysis kind.
+
+:func:`run_scene` and :func:`run_crosscheck` check the output directory before solving and write it
+atomically (:class:`dynsim.report.OutputDir`); ``summary.json`` records the parameters and the provenance
+(versions, date, scene source) that reproduce the run.
+"""
 
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from . import plots, report
+from .provenance import provenance
 from .analysis.quasistatic import solve_quasistatic
-from .scene import Scene
+from .scene import Scene, check_analysis_reads
 
 
 def run_quasistatic(scene: Scene, out: Path) -> dict:
@@ -183,28 +188,43 @@ JOBS: dict[str, Callable[[Scene, Path], dict]] = {
 }
 
 
-def run_scene(scene: Scene, out: Path) -> dict:
-    """Run ``scene`` and write ``summary.json`` plus the job's data and plots into ``out``."""
-    job = JOBS[scene.analysis.kind]
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        results = job(scene, out)
-    except Exception:
-        if created:  # a failed run leaves nothing behind
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    summary = {"scene": scene.name, "analysis": scene.analysis.kind, **results, "parameters": scene.to_dict()}
-    report.write_summary(out / "summary.json", summary)
+def _finish(scene: Scene, work: Path, results: dict, source: dict | None, command: list[str] | None) -> dict:
+    """``summary.json``: the results, every file of the run, the parameters and the provenance."""
+    summary = {"scene": scene.name, "analysis": scene.analysis.kind, **results,
+               "files": sorted(p.name for p in work.iterdir()), "parameters": scene.to_dict(),
+               "provenance": provenance(source, command)}
+    report.write_summary(work / "summary.json", summary)
     return summary
 
 
-def run_crosscheck(scene: Scene, out: Path) -> dict:
-    """IDA against ngspice on the same scene: both traces, deviations, ``summary.json`` key ``crosscheck``."""
+def run_scene(scene: Scene, out: str | Path, source: dict[str, Any] | None = None,
+              command: list[str] | None = None) -> dict:
+    """Run ``scene`` and write ``summary.json`` plus the job's data and plots into ``out``, atomically.
+
+    ``out`` is checked before solving (:class:`dynsim.report.OutputDir`: new, empty, or an earlier dynsim
+    output, which the new run replaces as a whole). ``source`` and ``command`` are recorded in
+    ``summary.json`` key ``provenance`` (:func:`dynsim.provenance.provenance`)."""
+    check_analysis_reads(scene)
+    job = JOBS[scene.analysis.kind]
+    with report.OutputDir(out) as work:
+        return _finish(scene, work, job(scene, work), source, command)
+
+
+def run_crosscheck(scene: Scene, out: str | Path, timeout_s: float = 900.0, source: dict[str, Any] | None = None,
+                   command: list[str] | None = None, log: Callable[[str], None] | None = None) -> dict:
+    """IDA against ngspice on the same scene: both traces, deviations, ``summary.json`` key ``crosscheck``.
+
+    ``timeout_s`` bounds the ngspice run (a run estimated to exceed it is refused before it starts); ``log``
+    receives the estimate. Output as :func:`run_scene`."""
     from .analysis.crosscheck import crosscheck
 
-    c = crosscheck(scene)
-    out.mkdir(parents=True, exist_ok=True)
+    check_analysis_reads(scene)
+    with report.OutputDir(out) as work:
+        c = crosscheck(scene, timeout_s=timeout_s, log=log)
+        return _finish(scene, work, _crosscheck_files(scene, c, work), source, command)
+
+
+def _crosscheck_files(scene: Scene, c, out: Path) -> dict:
     report.write_csv(out / "crosscheck.csv", {
         "time_s": c.time_s, "stretch_dynsim": c.stretch_dynsim, "stretch_ngspice": c.stretch_ngspice,
         "current_dynsim_A": c.current_dynsim_A, "current_ngspice_A": c.current_ngspice_A,
@@ -223,7 +243,4 @@ def run_crosscheck(scene: Scene, out: Path) -> dict:
         fig.axes[0].legend(["dynsim (IDA)", "ngspice"], fontsize=8)
         plots.save(fig, out / "crosscheck.png")
         files.append("crosscheck.png")
-    summary = {"scene": scene.name, "analysis": "crosscheck", "crosscheck": c.summary(), "files": files,
-               "parameters": scene.to_dict()}
-    report.write_summary(out / "summary.json", summary)
-    return summary
+    return {"analysis": "crosscheck", "crosscheck": c.summary(), "files": files}

@@ -4,6 +4,10 @@ Every scene section is a dataclass whose fields are declared with :func:`param`,
 valid range or choices and a one-line description. :func:`check_section` enforces them, and
 :func:`build_section` turns a plain dict (from TOML) into a section, listing unknown keys with close-name
 suggestions. Validation of every scene, whether read from TOML or built in Python, goes through here.
+
+Infinity: TOML writes ``inf`` natively, JSON has none, so ``summary.json`` writes it as the string ``"inf"``
+(``"-inf"``); every number key accepts those two strings, so that ``Scene.from_dict(summary["parameters"])``
+rebuilds the scene exactly.
 """
 
 from __future__ import annotations
@@ -70,6 +74,15 @@ def _spec_of(f: dataclasses.Field) -> Spec:
     return f.metadata.get("spec", Spec())
 
 
+_INFINITIES = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
+
+
+def close_match_hint(word: str, known: list[str], n: int = 3, cutoff: float = 0.5) -> str:
+    """``"did you mean 'a' or 'b'?"`` for the known names closest to ``word`` (empty if none is close)."""
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=n, cutoff=cutoff)
+    return ("did you mean " + " or ".join(repr(c) for c in close) + "?") if close else ""
+
+
 def _coerce(path: str, value: Any, spec: Spec, default: Any) -> Any:
     kind = spec.kind
     if kind is None:
@@ -77,6 +90,8 @@ def _coerce(path: str, value: Any, spec: Spec, default: Any) -> Any:
     if kind is None:
         return value
     if kind is float:
+        if isinstance(value, str) and value in _INFINITIES:  # JSON's spelling of infinity (summary.json)
+            value = _INFINITIES[value]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(path, value, "a number" + (f" [{spec.unit}]" if spec.unit else ""))
         value = float(value)
@@ -114,8 +129,7 @@ def check_value(path: str, value: Any, spec: Spec, default: Any = None) -> Any:
         raise SceneError(path, value, spec.describe(), "a value is required")
     value = _coerce(path, value, spec, default)
     if spec.choices is not None and value not in spec.choices:
-        close = difflib.get_close_matches(str(value), [str(c) for c in spec.choices], n=1)
-        raise SceneError(path, value, spec.describe(), f"did you mean {close[0]!r}?" if close else "")
+        raise SceneError(path, value, spec.describe(), close_match_hint(value, list(spec.choices), n=1, cutoff=0.6))
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if math.isinf(value) and not ((value > 0 and spec.hi == math.inf) or (value < 0 and spec.lo == -math.inf)):
             raise SceneError(path, value, spec.describe(), "must be finite")
@@ -139,10 +153,8 @@ def check_section(section: Any, path: str) -> None:
 
 def unknown_key_error(path: str, key: str, known: list[str]) -> SceneError:
     """An error for an unknown key that suggests the closest known names."""
-    close = difflib.get_close_matches(key, known, n=3, cutoff=0.5)
-    hint = ("did you mean " + " or ".join(repr(c) for c in close) + "?") if close else ""
     return SceneError(f"{path}.{key}" if path else key, None,
-                      "unknown key; known keys are " + ", ".join(sorted(known)), hint)
+                      "unknown key; known keys are " + ", ".join(sorted(known)), close_match_hint(key, known))
 
 
 def build_section(cls: type, data: Any, path: str, nested: dict[str, type] | None = None) -> Any:

@@ -5,20 +5,36 @@ dataclass constructors, and both are validated by :mod:`dynsim.params` plus the 
 :func:`_check_consistency`: the one place where scenes are validated. Units are SI and every key carries its
 unit in its name. The reference state (stretch 1) is the stress-free, undeformed film; lengths, widths and
 thicknesses are reference values. See ``docs/scenes.md`` for every key.
+
+Keys that nothing reads are contradictions: a key set away from its default while the selection it belongs
+to is not made (``drive.function`` without ``drive.waveform = "function"``, a stretch history on a clamp)
+is an error naming the selection that reads it (:data:`_READ_ONLY_WHEN`). :meth:`Scene.replace`, which
+derives a scene knowingly (the analyses clamp a film or turn a drive into a sine), skips that one check.
+Keys the scene's analysis does not read (any drive key in a quasistatic scene, which sweeps the voltage
+itself) are refused by :func:`check_analysis_reads` when that analysis is run.
+
+Files: a scene file is UTF-8 TOML with at least one key (an empty file is an error, not the all-default
+scene); :meth:`Scene.to_toml` writes the resolved scene back (``inf`` included), and JSON's ``"inf"`` strings
+are read as infinity (:mod:`dynsim.params`), so ``summary.json`` parameters rebuild the scene exactly.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
+import importlib
 import math
+import numbers
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from . import materials
 from .errors import SceneError
-from .params import build_section, check_section, check_value, param, unknown_key_error, Spec
+from .params import build_section, check_section, check_value, close_match_hint, param, unknown_key_error, Spec
 from .kinematics import MODES, gent_lock_stretch
 
 INF = math.inf
@@ -255,15 +271,28 @@ class Scene:
     def from_toml(cls, path: str | Path) -> "Scene":
         """Read and validate a scene TOML file."""
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise SceneError("(file)", str(path), "a readable scene file", str(exc)) from None
+        text = read_scene_text(path)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise SceneError("(file)", str(path), "valid TOML", str(exc)) from None
+        if not data:
+            raise SceneError("(file)", str(path), "a scene with at least one key",
+                             "the file is empty or only comments; to run the all-default scene say so, "
+                             "e.g. [analysis] kind = \"quasistatic\"")
         return cls.from_dict(data)
+
+    def to_toml(self) -> str:
+        """The resolved scene as TOML text: ``Scene.from_dict(tomllib.loads(s.to_toml()))`` equals ``s``.
+
+        Every key is written (presets expanded; the preset name is kept and overridden by the values), keys
+        that are None (omitted, i.e. their default) are left out, infinities are TOML's ``inf``."""
+        data = self.to_dict()
+        lines = ["# resolved dynsim scene (Scene.to_toml): every key, presets expanded", ""]
+        lines += _toml_table("scene", data.pop("scene"))
+        for key, table in data.items():
+            lines += ["", *_toml_table(key, table)]
+        return "\n".join(lines) + "\n"
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved parameters as plain data (presets expanded), e.g. for ``summary.json``."""
@@ -279,7 +308,73 @@ class Scene:
             if key not in SECTIONS:
                 raise unknown_key_error("", key, list(SECTIONS))
             data[key].update(changes)
-        return Scene.from_dict(data)
+        token = _DERIVING.set(True)  # a derived scene: keys of other selections may stay (module docstring)
+        try:
+            return Scene.from_dict(data)
+        finally:
+            _DERIVING.reset(token)
+
+
+_DERIVING = contextvars.ContextVar("dynsim_scene_deriving", default=False)
+
+
+def read_scene_text(path: Path) -> str:
+    """The text of a scene file: UTF-8 (a byte-order mark is allowed), else a SceneError naming the byte."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SceneError("(file)", str(path), "a readable scene file", exc.strerror or str(exc)) from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise SceneError("(file)", str(path), "a UTF-8 text file",
+                         f"byte 0x{raw[exc.start]:02x} on line {line} is not UTF-8") from None
+
+
+# -- TOML writing (tomllib reads only; the scene is plain data: tables of numbers, strings, booleans, lists)
+def _toml_string(text: str) -> str:
+    out = []
+    for ch in text:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_value(key: str, v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, numbers.Integral):
+        return str(int(v))
+    if isinstance(v, numbers.Real):
+        return repr(float(v))  # shortest repr round-trips exactly; inf, -inf and nan are TOML's own words
+    if isinstance(v, str):
+        return _toml_string(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(key, x) for x in v) + "]"
+    raise TypeError(f"scene key {key!r}: {type(v).__name__} has no TOML form")
+
+
+def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
+    """``[name]`` with its keys, then its arrays of tables (``[[name.key]]``); None values are omitted."""
+    lines = [f"[{name}]"]
+    arrays = {k: v for k, v in table.items() if isinstance(v, list) and v and all(isinstance(x, dict) for x in v)}
+    for k, v in table.items():
+        if v is not None and k not in arrays:
+            lines.append(f"{k} = {_toml_value(f'{name}.{k}', v)}")
+    for k, items in arrays.items():
+        for item in items:
+            lines += ["", f"[[{name}.{k}]]"]
+            lines += [f"{kk} = {_toml_value(f'{name}.{k}.{kk}', vv)}" for kk, vv in item.items() if vv is not None]
+    return lines
 
 
 def _build(key: str, data: Any) -> Any:
@@ -344,8 +439,109 @@ def _check_consistency(s: Scene) -> None:
             raise SceneError("drive.voltages_V", d.voltages_V, f"a list of {len(times)} voltages, one per time")
         for i, v in enumerate(d.voltages_V):
             check_value(f"drive.voltages_V[{i}]", v, Spec(kind=float, lo=-1e6, hi=1e6))
-    if d.waveform == "function" and not d.function:
-        raise SceneError("drive.function", d.function, "'module:attribute' naming a function v(t) [V]")
-    for q in s.outputs.quantities:
+    if d.waveform == "function":
+        _check_drive_function(d.function)
+    _check_quantities(s)
+    if not _DERIVING.get():
+        _check_read_keys(s)
+
+
+def _check_drive_function(spec: str | None) -> None:
+    """``drive.function`` names an importable callable whose value at t = 0 is a finite number of volts."""
+    valid = "'module:attribute' naming a function v(t) [V] of the time t [s]"
+    if not spec:
+        raise SceneError("drive.function", spec, valid)
+    module, _, attr = spec.partition(":")
+    if not module or not attr:
+        raise SceneError("drive.function", spec, valid, "write the module and the attribute, e.g. 'math:sin'")
+    try:
+        fn = getattr(importlib.import_module(module), attr)
+    except Exception as exc:  # the user's module may fail in any way while it is imported
+        raise SceneError("drive.function", spec, valid, f"cannot import it: {type(exc).__name__}: {exc}") from None
+    if not callable(fn):
+        raise SceneError("drive.function", spec, valid, f"{attr} is a {type(fn).__name__}, not a function")
+    try:
+        with warnings.catch_warnings():  # a numpy function warns on log(0) and the like: the check below says so
+            warnings.simplefilter("ignore")
+            v0 = fn(0.0)
+    except Exception as exc:  # user code
+        raise SceneError("drive.function", spec, valid, f"calling it at t = 0 raised {type(exc).__name__}: {exc}") from None
+    if isinstance(v0, bool) or not isinstance(v0, numbers.Real) or not math.isfinite(float(v0)):
+        raise SceneError("drive.function", spec, valid + " returning finite numbers",
+                         f"it returned {v0!r} at t = 0")
+
+
+def _check_quantities(s: Scene) -> None:
+    """``outputs.quantities`` names transient outputs (:data:`dynsim.result.OUTPUTS`, ``viscous_stretch_k``)."""
+    names = s.outputs.quantities
+    if not names:
+        return
+    from .result import OUTPUTS  # lazily: result imports the system, which imports this module
+
+    known = [*OUTPUTS, *(f"viscous_stretch_{k}" for k in range(len(s.elastomer.branches)))]
+    for q in names:
         if not isinstance(q, str):
-            raise SceneError("outputs.quantities", q, "names of outputs (strings)")
+            raise SceneError("outputs.quantities", q, "names of transient outputs (strings): " + ", ".join(known))
+        if q not in known:
+            raise SceneError("outputs.quantities", q, "names of transient outputs: " + ", ".join(known),
+                             close_match_hint(q, known))
+
+
+# Keys that only some selections read (module docstring): (key or whole section, selector, the selector's
+# values that read it). A key away from its default under another value is a contradiction. Scene
+# validation checks the selections within the scene; the analysis kind is checked by the job that runs it
+# (check_analysis_reads).
+_READ_ONLY_WHEN: list[tuple[str, str, tuple[str, ...]]] = [
+    ("drive", "analysis.kind", ("transient", "small_signal", "large_signal", "blocking")),
+    ("drive.function", "drive.waveform", ("function",)),
+    ("drive.times_s", "drive.waveform", ("pwl",)),
+    ("drive.voltages_V", "drive.waveform", ("pwl",)),
+    ("drive.step_V", "drive.waveform", ("staircase",)),
+    ("drive.step_duration_s", "drive.waveform", ("staircase",)),
+    ("drive.steps", "drive.waveform", ("staircase",)),
+    ("drive.amplitude_V", "drive.waveform", ("dc", "step", "ramp", "sine", "square")),
+    ("drive.frequency_Hz", "drive.waveform", ("sine", "square")),
+    ("drive.duty", "drive.waveform", ("square",)),
+    ("drive.start_s", "drive.waveform", ("step", "ramp", "square", "staircase")),
+    ("drive.rise_s", "drive.waveform", ("step", "ramp", "square", "staircase")),
+    ("load.stretch", "load.kind", ("clamp",)),
+    ("load.times_s", "load.kind", ("prescribed",)),
+    ("load.stretches", "load.kind", ("prescribed",)),
+    ("outputs.quantities", "analysis.kind", ("transient",)),
+]
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+
+
+def _check_read_keys(s: Scene, analysis: bool = False) -> None:
+    """No key is set that the scene's selections make irrelevant (:data:`_READ_ONLY_WHEN`): those selected
+    by another key of the scene, or with ``analysis`` those that ``analysis.kind`` does not read."""
+    for target, selector, readers in _READ_ONLY_WHEN:
+        if (selector == "analysis.kind") != analysis:
+            continue
+        sel_section, sel_key = selector.split(".")
+        current = getattr(getattr(s, sel_section), sel_key)
+        if current in readers:
+            continue
+        section, _, key = target.partition(".")
+        for f in dataclasses.fields(getattr(s, section)):
+            if key and f.name != key:
+                continue
+            value, default = getattr(getattr(s, section), f.name), _field_default(f)
+            if value != default:
+                raise SceneError(f"{section}.{f.name}", value,
+                                 f"its default {default!r} when {selector} = {current!r}, which does not read it",
+                                 f"{selector} = " + " or ".join(repr(r) for r in readers) + " reads it; "
+                                 "remove the key or change the selection")
+
+
+def check_analysis_reads(s: Scene) -> None:
+    """Raise SceneError for a key that the scene's own analysis (``analysis.kind``) does not read, e.g. any
+    drive key in a quasistatic scene, which sweeps the voltage itself.
+
+    The jobs that run the analysis a scene asks for call it before solving (:func:`dynsim.jobs.run_scene`);
+    scene validation does not, since a scene may serve several analyses (a drive-only scene for a
+    waveform, a transient's quasi-static estimate)."""
+    _check_read_keys(s, analysis=True)

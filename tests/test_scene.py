@@ -131,3 +131,51 @@ def test_preset_values_are_overridden_by_scene_keys():
     assert [b.relaxation_time_s for b in s.elastomer.branches] == [0.6074, 6.56, 61.25]
     # Arruda-Boyce locking stretch 5.99 <-> Gent Jm = 3 (5.99**2 - 1)
     assert s.elastomer.lock_Jm == pytest.approx(3 * (5.99**2 - 1))
+
+
+# -- round trips (issue 9 item 8) ---------------------------------------------------------------------------
+import json
+import tomllib
+
+from dynsim import builtin
+from dynsim.report import _jsonable
+
+
+@pytest.mark.parametrize("name", builtin.names())
+def test_to_toml_round_trips_every_builtin_scene(name):
+    s = builtin.load(name)
+    text = s.to_toml()
+    assert Scene.from_dict(tomllib.loads(text)).to_dict() == s.to_dict()
+    # and through summary.json's JSON, where infinity is the string "inf"
+    assert Scene.from_dict(json.loads(json.dumps(_jsonable(s.to_dict())))).to_dict() == s.to_dict()
+
+
+def test_to_toml_writes_infinity_quotes_and_newlines():
+    s = Scene.from_dict({"scene": {"name": 'a "quoted"\\ name', "description": "two\nlines\tand é"},
+                         "elastomer": {"lock_Jm": math.inf,
+                                       "branches": [{"shear_modulus_Pa": 1e4, "relaxation_time_s": 0.1}]},
+                         "drive": {"waveform": "pwl", "times_s": [0.0, 1e-3], "voltages_V": [0.0, -1.5e3]},
+                         "analysis": {"kind": "transient", "atol_stretch": 1e-9}})
+    text = s.to_toml()
+    assert "lock_Jm = inf" in text and "current_limit_A" not in text  # None: omitted, i.e. the default
+    back = Scene.from_dict(tomllib.loads(text))
+    assert back.to_dict() == s.to_dict() and back.description == "two\nlines\tand é"
+
+
+def test_json_infinity_strings_are_numbers_only_where_a_number_is_expected():
+    assert Scene.from_dict({"elastomer": {"lock_Jm": "inf"}}).elastomer.lock_Jm == math.inf
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({"device": {"layer_thickness_m": "inf"}})
+    assert err.value.key == "device.layer_thickness_m" and "finite" in str(err.value)
+    with pytest.raises(SceneError):
+        Scene.from_dict({"elastomer": {"lock_Jm": "infinity"}})
+
+
+def test_replace_may_leave_keys_of_another_selection_but_a_stated_scene_may_not():
+    """Derived scenes (the analyses clamp a film, switch a drive) keep keys the new selection ignores; a
+    scene stated with the same contradiction is refused, naming the key and the selection that reads it."""
+    step = builtin.load("vhb_step")
+    assert step.replace(drive={"waveform": "dc"}).drive.rise_s == step.drive.rise_s
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({**step.to_dict(), "drive": {**step.to_dict()["drive"], "waveform": "dc"}})
+    assert err.value.key == "drive.start_s" and "drive.waveform = 'step'" in str(err.value)

@@ -4,20 +4,26 @@ dynsim runs once to find where it stops (a stopping event ends it early), ngspic
 dynsim then returns its solution at ngspice's own time points (IDA interpolation), so the comparison involves
 no resampling of either trace; that second dynsim run is the one timed. Deviations are relative to dynsim's stretch swing and
 to its peak current.
+
+ngspice's time grows steeply with the number of segments (the deck's LU factorisation fills in under its
+default pivoting threshold): before the full ngspice run, a run of the same deck at
+``CALIBRATION_SEGMENTS`` segments, scaled by :func:`ngspice_cost_shape`, estimates its time, and a run
+whose estimate exceeds the timeout is refused (:class:`NgspiceCostError`) rather than killed after it.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
-from ..errors import SpiceError
+from ..errors import SceneError, SpiceError
 from ..scene import Scene
 from ..simulation import Simulation
 from ..spice.export import SpiceSettings, transient_deck
-from ..spice.ngspice import SpiceResult, run_ngspice
+from ..spice.ngspice import NgspiceTimeout, SpiceResult, run_ngspice
 
 
 @dataclass
@@ -47,16 +53,76 @@ class CrossCheck:
         }
 
 
-def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: float = 900.0) -> CrossCheck:
-    """Run ``scene`` (a transient) through IDA and ngspice and compare stretch and terminal current."""
+# ngspice's time per run against N relative to N = 1, measured on vhb_sine's default deck (2-core machine,
+# ngspice 39: 0.88, 0.94, 1.03, 1.20, 1.66, 3.27, 21.2 s at N = 1, 2, 4, 8, 16, 32, 64; issue 13 measured
+# 105 s at 128): a part linear in N (the B sources) and a part growing as N**2.8 (the LU fill-in, absent
+# when the deck sets ngspice's pivoting threshold, ``.options pivrel``). The step count hardly depends on N,
+# so one run at a few segments of the same deck calibrates the scene's steps and the machine's speed.
+CALIBRATION_SEGMENTS = 4
+ESTIMATE_FROM_SEGMENTS = 32  # below, a calibration run would cost a large part of the run itself
+
+
+def ngspice_cost_shape(N: int, fill_in: bool = True) -> float:
+    """ngspice's relative time per run at ``N`` segments (1 at N = 0; see the table above)."""
+    return 1.0 + N / 36.0 + ((N / 21.4) ** 2.8 if fill_in else 0.0)
+
+
+class NgspiceCostError(SpiceError):
+    """The estimated ngspice time exceeds the timeout: raise the timeout or use fewer segments."""
+
+    def __init__(self, estimate_s: float, timeout_s: float, detail: str):
+        self.estimate_s, self.timeout_s, self.detail = estimate_s, timeout_s, detail
+        super().__init__(f"ngspice is estimated to take {estimate_s:.0f} s, above the timeout of {timeout_s:g} s "
+                         f"({detail}); raise the timeout or lower analysis.segments")
+
+
+def estimate_ngspice_s(scene: Scene, segments: int, t_stop: float, settings: SpiceSettings,
+                       timeout_s: float) -> tuple[float, str] | None:
+    """Estimated wall time [s] of ngspice on ``scene``'s deck at ``segments`` segments up to ``t_stop`` [s],
+    and how it was obtained; None below ``ESTIMATE_FROM_SEGMENTS`` (no estimate is worth its run)."""
+    if segments < ESTIMATE_FROM_SEGMENTS:
+        return None
+    from ..plan import planned_system
+
+    small = planned_system(scene.replace(analysis={"segments": CALIBRATION_SEGMENTS}))
+    deck = transient_deck(small, t_end=t_stop, settings=settings)
+    fill_in = "pivrel" not in deck
+    ratio = ngspice_cost_shape(segments, fill_in) / ngspice_cost_shape(small.N, fill_in)
+    try:
+        t_cal = run_ngspice(deck, timeout_s=timeout_s).wall_time_s
+    except NgspiceTimeout:
+        raise NgspiceCostError(timeout_s * ratio, timeout_s, f"the calibration run at N = {small.N} alone took "
+                               f"longer than the timeout") from None
+    estimate = t_cal * ratio
+    growth = "linear and N^2.8 growth" if fill_in else "linear growth"
+    return estimate, f"{t_cal:.2f} s measured at N = {small.N}, scaled to N = {segments} by {growth}"
+
+
+def crosscheck(scene: Scene, settings: SpiceSettings | None = None, timeout_s: float = 900.0,
+               log: Callable[[str], None] | None = None) -> CrossCheck:
+    """Run ``scene`` (a transient) through IDA and ngspice and compare stretch and terminal current.
+
+    Parameters
+    ----------
+    timeout_s : float
+        Longest ngspice run [s]; a run estimated to take longer is refused (:class:`NgspiceCostError`).
+    log : callable, optional
+        Receives progress lines (the ngspice estimate); the CLI prints them to stderr.
+    """
     if scene.analysis.kind != "transient":
-        raise SpiceError(f"crosscheck compares transients; scene '{scene.name}' asks for '{scene.analysis.kind}'")
+        raise SceneError("analysis.kind", scene.analysis.kind, "'transient' (crosscheck compares transients)")
     settings = settings or SpiceSettings()
     sim = Simulation(scene)
     # a stopping event (pull-in, lock, percolation) ends dynsim's run: ngspice, which has no events, runs
     # to the same time only (past a pull-in it would chase the runaway)
     t_stop = float(sim.run().t[-1])
     deck = transient_deck(sim.system, t_end=t_stop, settings=settings)
+    est = estimate_ngspice_s(scene, sim.system.N, t_stop, settings, timeout_s)
+    if est is not None and est[0] > timeout_s:
+        raise NgspiceCostError(est[0], timeout_s, est[1])
+    if log is not None:
+        log(f"ngspice: N = {sim.system.N} segments, " + (f"estimated {est[0]:.1f} s ({est[1]})" if est else
+            f"no estimate below N = {ESTIMATE_FROM_SEGMENTS}") + f"; timeout {timeout_s:g} s")
     ng = run_ngspice(deck, timeout_s=timeout_s)
     tran = SpiceResult(ng.plot("Transient"), sim.system.N, scene.drive.series_resistance_ohm > 0,
                        sim.system.prescribed)

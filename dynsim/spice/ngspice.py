@@ -3,7 +3,9 @@
 PySpice's own runners trip over ngspice 39 (the subprocess mode cannot parse the raw file after the
 ``Note:`` line; the shared mode wants ``libngspice.so`` and treats stderr notes as errors), so dynsim builds
 netlists with PySpice and runs the binary itself with a timeout. ngspice's own error lines are surfaced on
-failure.
+failure. The deck and raw file live in a ``dynsim_ng_*`` temporary directory that is removed on every exit
+Python sees (an exception, KeyboardInterrupt, or SIGTERM once the CLI turns it into an exception); ngspice
+itself is killed with it.
 """
 
 from __future__ import annotations
@@ -20,6 +22,14 @@ from ..errors import SpiceError
 from .rawfile import RawPlot, read_raw
 
 _ERROR_LINES = re.compile(r"(error|aborted|too small|singular|not found|unknown|fatal)", re.IGNORECASE)
+
+
+class NgspiceTimeout(SpiceError):
+    """ngspice did not finish within its timeout (it was killed)."""
+
+    def __init__(self, timeout_s: float):
+        self.timeout_s = timeout_s
+        super().__init__(f"ngspice did not finish within {timeout_s:g} s")
 
 
 @dataclass
@@ -55,7 +65,7 @@ def run_ngspice(deck: str, timeout_s: float = 600.0, keep_dir: Path | None = Non
             p = subprocess.run([exe, "-b", "-r", str(raw), str(cir)], capture_output=True, text=True,
                                timeout=timeout_s, cwd=work)
         except subprocess.TimeoutExpired:
-            raise SpiceError(f"ngspice did not finish within {timeout_s:g} s") from None
+            raise NgspiceTimeout(timeout_s) from None
         wall = time.perf_counter() - t0
         log = p.stdout + p.stderr
         bad = [ln.strip() for ln in log.splitlines() if _ERROR_LINES.search(ln)]
