@@ -36,7 +36,8 @@ class ArgumentError(DynsimError, ValueError):
 
 
 class OutputError(DynsimError):
-    """Writing the output failed after the run (for example a full disk); nothing was moved into place."""
+    """An operating-system error while a run wrote its output (for example a full disk); nothing was moved
+    into place."""
 
 
 def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
@@ -204,9 +205,9 @@ class OutputDir:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             self.discard()
-            if isinstance(exc, OSError):
-                raise OutputError(f"writing the output into {self.given} failed: {exc.strerror or exc}; "
-                                  "nothing was written") from exc
+            if isinstance(exc, OSError):  # a full disk, a file system gone read-only, ...
+                where = f" ({exc.filename})" if exc.filename else ""
+                raise OutputError(f"{exc.strerror or exc}{where}; nothing was written to {self.given}") from exc
             return
         try:
             self.commit()

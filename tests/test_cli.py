@@ -291,7 +291,6 @@ def test_sigterm_while_writing_leaves_the_old_state_or_nothing(tmp_path, earlier
             break
         time.sleep(0.005)
     _, err = p.communicate(timeout=120)
-    print("exit status", p.returncode)
     assert "Traceback" not in err, err
     assert sorted(d.name for d in tmp_path.iterdir() if d.name.startswith(".")) == []  # no temporary left
     if p.returncode == 143:
