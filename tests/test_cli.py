@@ -1,13 +1,21 @@
 """The command line on the built-in scenes: files written, the seed's instability reproduced."""
 
+import datetime
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
+import tomllib
+from pathlib import Path
 
 import numpy as np
+import pytest
 
-from dynsim import builtin
+from dynsim import Scene, builtin
+from dynsim.cli import main
 
 
 def run(*args):
@@ -51,8 +59,6 @@ def test_monotonic_scene_reports_null_emi(tmp_path):
 
 
 def test_docs_scene_table_is_current():
-    from pathlib import Path
-
     p = run("keys", "--markdown")
     assert p.returncode == 0
     doc = (Path(__file__).parent.parent / "docs" / "scenes.md").read_text()
@@ -130,23 +136,12 @@ def test_large_signal_job_reports_harmonics_and_convergence(tmp_path):
 
 
 # -- reproducible summaries, output rules, atomic output (issue 9 items 8 and 11, issue 13 items 1 and 8) -----
-import datetime
-import os
-import signal
-import time
-import tomllib
-from pathlib import Path
-
-import pytest
-
-from dynsim import Scene
-from dynsim.cli import main
 
 SHORT_STEP = builtin.path("vhb_step").read_text().replace("t_end_s = 2.0", "t_end_s = 0.02").replace(
     "segments = 8", "segments = 4") + "\n[outputs]\nplots = false\n"
 
 
-def cli(argv, capsys=None):
+def cli(argv):
     """``dynsim argv`` in-process: the exit status (an exception escaping main fails the test)."""
     try:
         return main([str(a) for a in argv])
@@ -314,21 +309,33 @@ def test_crosscheck_refuses_a_run_estimated_beyond_its_timeout(tmp_path, capsys)
     assert sorted(os.listdir(tmp_path)) == ["cc.toml"]
 
 
-def test_crosscheck_estimate_is_within_a_factor_3_and_output_is_complete(tmp_path, capsys):
-    """The calibrated estimate against the measured ngspice time at N = 32 (the steepest part of the growth
-    is above, so this bounds the calibration, not the extrapolation far out)."""
+def test_crosscheck_estimate_is_within_a_factor_3_of_ngspice_time():
+    """The calibrated estimate (a run at 4 segments, scaled) against ngspice's measured time at N = 32, on a
+    deck with a coarser maximum step than the default to keep the test short (the step count scales both)."""
+    from dynsim.analysis.crosscheck import estimate_ngspice_s
+    from dynsim.plan import planned_system
+    from dynsim.spice.export import SpiceSettings, transient_deck
+    from dynsim.spice.ngspice import run_ngspice
+
+    scene = builtin.load("vhb_sine").replace(analysis={"segments": 32, "t_end_s": 0.02})
+    settings = SpiceSettings(max_step_s=2e-5)
+    estimate, how = estimate_ngspice_s(scene, 32, 0.02, settings, timeout_s=600)
+    measured = run_ngspice(transient_deck(planned_system(scene), t_end=0.02, settings=settings)).wall_time_s
+    assert measured / 3 < estimate < 3 * measured, (estimate, measured, how)
+
+
+def test_crosscheck_cli_writes_a_complete_output_with_provenance(tmp_path, capsys):
     scene_file = tmp_path / "cc.toml"
     scene_file.write_text(builtin.path("vhb_sine").read_text().replace("t_end_s = 0.2", "t_end_s = 0.02")
-                          .replace("segments = 8", "segments = 32"))
+                          .replace("segments = 8", "segments = 4"))
     assert cli(["crosscheck", scene_file, "--out", tmp_path / "o", "--timeout", "600"]) == 0
-    err = capsys.readouterr().err
-    line = next(ln for ln in err.splitlines() if "ngspice: N = 32" in ln)
-    estimate = float(line.split("estimated ")[1].split(" s")[0])
+    assert "ngspice: N = 4 segments, no estimate below N = 32; timeout 600 s" in capsys.readouterr().err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
-    measured = s["crosscheck"]["ngspice_wall_time_s"]
-    assert measured / 3 < estimate < 3 * measured, (estimate, measured)
+    assert s["analysis"] == "crosscheck" and s["crosscheck"]["max_rel_dev_stretch"] < 1e-2
     assert s["provenance"]["versions"]["ngspice"].startswith("ngspice-")
+    assert s["provenance"]["source"]["text"] == scene_file.read_text()
     assert sorted(s["files"]) == ["crosscheck.csv", "crosscheck.png"]
+    assert sorted(os.listdir(tmp_path / "o")) == ["crosscheck.csv", "crosscheck.png", "summary.json"]
 
 
 def test_sigterm_during_ngspice_removes_its_temporary_folder(tmp_path):

@@ -1,14 +1,17 @@
 """Scene validation: every malformed scene raises an error that names the key, the value and the valid range,
 and the CLI exits 2 for it without writing anything."""
 
+import json
 import math
 import pickle
 import subprocess
 import sys
+import tomllib
 
 import pytest
 
-from dynsim import SceneError
+from dynsim import SceneError, builtin
+from dynsim.report import write_summary
 from dynsim.scene import Scene
 
 GOOD = {
@@ -134,20 +137,15 @@ def test_preset_values_are_overridden_by_scene_keys():
 
 
 # -- round trips (issue 9 item 8) ---------------------------------------------------------------------------
-import json
-import tomllib
-
-from dynsim import builtin
-from dynsim.report import _jsonable
-
-
 @pytest.mark.parametrize("name", builtin.names())
-def test_to_toml_round_trips_every_builtin_scene(name):
+def test_to_toml_round_trips_every_builtin_scene(tmp_path, name):
     s = builtin.load(name)
     text = s.to_toml()
     assert Scene.from_dict(tomllib.loads(text)).to_dict() == s.to_dict()
     # and through summary.json's JSON, where infinity is the string "inf"
-    assert Scene.from_dict(json.loads(json.dumps(_jsonable(s.to_dict())))).to_dict() == s.to_dict()
+    write_summary(tmp_path / "summary.json", {"parameters": s.to_dict()})
+    parameters = json.loads((tmp_path / "summary.json").read_text())["parameters"]
+    assert Scene.from_dict(parameters).to_dict() == s.to_dict()
 
 
 def test_to_toml_writes_infinity_quotes_and_newlines():
