@@ -36,9 +36,7 @@ def film(mode="equibiaxial", **sections) -> Scene:
                   "series_resistance_ohm": 0.0},
         "analysis": {"kind": "transient", "t_end_s": 3e-3, "segments": 1, "rtol": 1e-9, "output_points": 3001},
     }
-    for k, v in sections.items():
-        data.setdefault(k, {}).update(v)
-    return Scene.from_dict(data)
+    return Scene.from_dict(data).replace(**sections)  # replace: a new waveform drops the step's keys
 
 
 # -- MODEL.md sections 1, 2, 4 written independently: (c(lam), s_el(lam), e(lam)) per mode ---------------

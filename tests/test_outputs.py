@@ -215,9 +215,7 @@ def film(mode, **over):
                   "series_resistance_ohm": 1e3},
         "analysis": {"kind": "transient", "segments": 8, "rtol": 1e-8, "output_points": 2001},
     }
-    for k, v in over.items():
-        data.setdefault(k, {}).update(v)
-    return Scene.from_dict(data)
+    return Scene.from_dict(data).replace(**over)  # replace: a new waveform drops the step's keys
 
 
 def dc_scene(mode):

@@ -1,14 +1,17 @@
 """Scene validation: every malformed scene raises an error that names the key, the value and the valid range,
 and the CLI exits 2 for it without writing anything."""
 
+import json
 import math
 import pickle
 import subprocess
 import sys
+import tomllib
 
 import pytest
 
-from dynsim import SceneError
+from dynsim import SceneError, builtin
+from dynsim.report import write_summary
 from dynsim.scene import Scene
 
 GOOD = {
@@ -131,3 +134,53 @@ def test_preset_values_are_overridden_by_scene_keys():
     assert [b.relaxation_time_s for b in s.elastomer.branches] == [0.6074, 6.56, 61.25]
     # Arruda-Boyce locking stretch 5.99 <-> Gent Jm = 3 (5.99**2 - 1)
     assert s.elastomer.lock_Jm == pytest.approx(3 * (5.99**2 - 1))
+
+
+# -- round trips (issue 9 item 8) ---------------------------------------------------------------------------
+@pytest.mark.parametrize("name", builtin.names())
+def test_to_toml_round_trips_every_builtin_scene(tmp_path, name):
+    s = builtin.load(name)
+    text = s.to_toml()
+    assert Scene.from_dict(tomllib.loads(text)).to_dict() == s.to_dict()
+    # and through summary.json's JSON, where infinity is the string "inf"
+    write_summary(tmp_path / "summary.json", {"parameters": s.to_dict()})
+    parameters = json.loads((tmp_path / "summary.json").read_text())["parameters"]
+    assert Scene.from_dict(parameters).to_dict() == s.to_dict()
+
+
+def test_to_toml_writes_infinity_quotes_and_newlines():
+    s = Scene.from_dict({"scene": {"name": 'a "quoted"\\ name', "description": "two\nlines\tand é"},
+                         "elastomer": {"lock_Jm": math.inf,
+                                       "branches": [{"shear_modulus_Pa": 1e4, "relaxation_time_s": 0.1}]},
+                         "drive": {"waveform": "pwl", "times_s": [0.0, 1e-3], "voltages_V": [0.0, -1.5e3]},
+                         "analysis": {"kind": "transient", "atol_stretch": 1e-9}})
+    text = s.to_toml()
+    assert "lock_Jm = inf" in text and "current_limit_A" not in text  # None: omitted, i.e. the default
+    back = Scene.from_dict(tomllib.loads(text))
+    assert back.to_dict() == s.to_dict() and back.description == "two\nlines\tand é"
+
+
+def test_json_infinity_strings_are_numbers_only_where_a_number_is_expected():
+    assert Scene.from_dict({"elastomer": {"lock_Jm": "inf"}}).elastomer.lock_Jm == math.inf
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({"device": {"layer_thickness_m": "inf"}})
+    assert err.value.key == "device.layer_thickness_m" and "finite" in str(err.value)
+    with pytest.raises(SceneError):
+        Scene.from_dict({"elastomer": {"lock_Jm": "infinity"}})
+
+
+def test_replace_of_a_selection_drops_the_keys_it_no_longer_reads_but_a_stated_scene_may_not():
+    """A derived scene (the analyses clamp a film, switch a drive) resets the keys the new selection ignores,
+    so that it is itself a valid stated scene (it reloads from summary.json); the same call setting such a
+    key, or a scene stated with the contradiction, is refused, naming the key and the selection that reads it."""
+    step = builtin.load("vhb_step")
+    dc = step.replace(drive={"waveform": "dc"})
+    assert dc.drive.rise_s == 1e-4 and dc.drive.start_s == 0.0  # the defaults
+    assert dc.drive.amplitude_V == step.drive.amplitude_V  # still read by a dc source
+    assert Scene.from_dict(dc.to_dict()) == dc
+    with pytest.raises(SceneError) as err:
+        step.replace(drive={"waveform": "dc", "rise_s": 1e-3})
+    assert err.value.key == "drive.rise_s"
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({**step.to_dict(), "drive": {**step.to_dict()["drive"], "waveform": "dc"}})
+    assert err.value.key == "drive.start_s" and "drive.waveform = 'step'" in str(err.value)
