@@ -156,6 +156,9 @@ def _cmd_run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI writes PNG files: its choice of backend, never the library's
     args = _parser().parse_args(argv)
     if args.command == "scenes":
         return _cmd_scenes()

@@ -87,6 +87,7 @@ def run_transient(scene: Scene, out: Path) -> dict:
 
 
 def _fr_columns(frs: dict) -> dict:
+    """The CSV columns of several responses on one grid (names by the rule of docs/frequency.md)."""
     cols = {"f_Hz": next(iter(frs.values())).f_Hz}
     for fr in frs.values():
         cols.update({k: v for k, v in fr.columns().items() if k != "f_Hz"})
@@ -94,14 +95,32 @@ def _fr_columns(frs: dict) -> dict:
 
 
 def _fr_summary(frs: dict) -> dict:
-    out = {"f_Hz": next(iter(frs.values())).f_Hz}
+    """``f_Hz`` and, per response, its unit, signals, magnitude and phase (and ``converged`` per point for
+    periodic steady states)."""
+    first = next(iter(frs.values()))
+    out = {"f_Hz": first.f_Hz}
+    if first.converged is not None:
+        out["converged"] = first.converged
     for n, fr in frs.items():
-        out[n] = {"unit": fr.unit, "magnitude": fr.magnitude, "phase_deg": fr.phase_deg}
+        out[n] = {"unit": fr.unit, "output": fr.output_name, "input": fr.input_name, "magnitude": fr.magnitude,
+                  "phase_deg": fr.phase_deg}
     return out
 
 
+def _mark_resonances(fig, resonances: list[dict], f_Hz) -> None:
+    """Dotted vertical lines at the natural frequencies of the resonances inside the plotted band."""
+    for r in resonances:
+        if f_Hz[0] <= r["f_Hz"] <= f_Hz[-1]:
+            for ax in fig.axes:
+                ax.axvline(r["f_Hz"], color="0.5", ls=":", lw=1)
+            fig.axes[0].annotate(f"{r['f_Hz']:.4g} Hz, Q {r['quality_factor']:.3g}", (r["f_Hz"], 1.0),
+                                 xycoords=("data", "axes fraction"), xytext=(3, -10), textcoords="offset points",
+                                 fontsize=7, color="0.3")
+
+
 def run_small_signal(scene: Scene, out: Path) -> dict:
-    """Small-signal transfer functions about the DC operating point: ``frequency.csv``, Bode/Nyquist plots."""
+    """Small-signal transfer functions about the DC operating point: ``frequency.csv``, Bode/Nyquist plots;
+    summary ``frequency`` with the resonances (poles of the linear model)."""
     from .analysis.frequency import small_signal
 
     t0 = time.perf_counter()
@@ -109,32 +128,40 @@ def run_small_signal(scene: Scene, out: Path) -> dict:
     wall = time.perf_counter() - t0
     report.write_csv(out / "frequency.csv", _fr_columns(frs))
     files = ["frequency.csv"]
+    meta = next(iter(frs.values())).meta
     if scene.outputs.plots:
         for n, fr in frs.items():
-            plots.save(fr.bode(), out / f"bode_{n}.png")
+            fig = fr.bode()
+            _mark_resonances(fig, meta["resonances"], fr.f_Hz)
+            plots.save(fig, out / f"bode_{n}.png")
             files.append(f"bode_{n}.png")
         if "admittance_S" in frs:
             plots.save(frs["admittance_S"].nyquist(), out / "nyquist_admittance_S.png")
             files.append("nyquist_admittance_S.png")
-    meta = next(iter(frs.values())).meta
     return {"frequency": {**_fr_summary(frs), **meta}, "files": files, "wall_time_s": wall}
 
 
 def run_large_signal(scene: Scene, out: Path) -> dict:
-    """Periodic steady states over the frequency grid: harmonics, THD, loops; small signal beside it."""
+    """Periodic steady states over the frequency grid: harmonics, THD, loops, each point marked converged or
+    not; the Bode plots draw the small-signal response on its own resolved grid as the line and the
+    large-signal fundamentals as markers (unconverged ones as red crosses)."""
     from .analysis.frequency import large_signal, small_signal
 
+    names = {"stretch": "1/V", "current_A": "A/V"}
     t0 = time.perf_counter()
-    sweep = large_signal(scene, outputs=["stretch", "current_A"])
+    sweep = large_signal(scene, outputs=list(names))
     wall = time.perf_counter() - t0
-    ss = small_signal(scene, sweep.f_Hz, ["stretch", "current_A"])
-    fund = {"stretch": sweep.fundamental("stretch", "1/V"), "current_A": sweep.fundamental("current_A", "A/V")}
+    ss = small_signal(scene, names=list(names))
+    fund = {n: sweep.fundamental(n, u) for n, u in names.items()}
     report.write_csv(out / "frequency.csv", _fr_columns(fund))
     files = ["frequency.csv"]
+    meta = next(iter(ss.values())).meta
     if scene.outputs.plots:
         for n in fund:
-            fig = ss[n].bode(label="small signal", marker="o", ls="none", mfc="none")
-            fund[n].bode(ax=fig.axes, label="large signal (fundamental)")
+            fig = ss[n].bode(label=f"small signal ({len(ss[n].f_Hz)} points)")
+            fund[n].bode(ax=fig.axes, label=f"large signal, fundamental ({sweep.amplitude_V:g} V about "
+                                            f"{sweep.bias_V:g} V)", marker="o", ls="none", mfc="none")
+            _mark_resonances(fig, meta["resonances"], ss[n].f_Hz)
             fig.axes[0].legend(fontsize=8)
             plots.save(fig, out / f"bode_{n}.png")
             files.append(f"bode_{n}.png")
@@ -142,8 +169,9 @@ def run_large_signal(scene: Scene, out: Path) -> dict:
         files.append("hysteresis_loops.png")
     return {"frequency": {**_fr_summary(fund), "view": "large signal, fundamental per volt of amplitude",
                           "amplitude_V": sweep.amplitude_V, "bias_V": sweep.bias_V,
-                          "harmonics": {"stretch": sweep.table("stretch"), "current_A": sweep.table("current_A")},
-                          "steady_state_detection": sweep.states[0].criterion if sweep.states else None},
+                          "harmonics": {n: sweep.table(n) for n in names},
+                          "steady_state_detection": sweep.states[0].criterion if sweep.states else None,
+                          "resonances": meta["resonances"]},
             "files": files, "wall_time_s": wall}
 
 
@@ -170,10 +198,12 @@ def run_blocking(scene: Scene, out: Path) -> dict:
         plots.save(fig, out / "blocking_force.png")
         files.append("blocking_force.png")
     freq = {"f_Hz": b.small_signal.f_Hz, "blocked_force_normalized": {
+        "unit": b.small_signal.unit, "output": b.small_signal.output_name, "input": b.small_signal.input_name,
         "magnitude": b.small_signal.magnitude, "phase_deg": b.small_signal.phase_deg}, **b.summary()}
     if b.large_signal is not None:
         freq["large_signal"] = {"f_Hz": b.large_signal.f_Hz, "magnitude": b.large_signal.magnitude,
-                                "phase_deg": b.large_signal.phase_deg}
+                                "phase_deg": b.large_signal.phase_deg, "converged": b.large_signal.converged,
+                                "harmonics": b.sweep.table("reaction_force_N")}
     return {"frequency": freq, "files": files, "wall_time_s": wall}
 
 

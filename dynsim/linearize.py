@@ -4,6 +4,19 @@
 mass diagonal, ``B = df/dv_s`` the input vector of the source voltage. Outputs are rows ``C x + D u``. One
 sparse LU factorization per frequency serves every output.
 
+The modes of the linear model are the finite eigenvalues ``s`` of the pencil ``(A, M)``, ``A v = s M v``
+(solutions ``v e^{st}`` of ``M x' = A x``). ``M`` is a singular diagonal (algebraic rows have ``M = 0``):
+their eigenvalues are infinite and dropped. Up to ``_DENSE_MAX`` states the pencil is solved densely
+(QZ, ``scipy.linalg.eig``, under 0.2 s); above, the poles of a coarser model of the same film (fewer
+electrode segments, solved densely) are refined on the full model by Rayleigh-quotient inverse iteration,
+one sparse LU per step (shift-invert Arnoldi was tried: the RC line's many real modes crowd every shift
+above its corner frequency and ARPACK stalls). A complex pair
+``s = -zeta w0 +- j w0 sqrt(1 - zeta**2)`` is a resonance with natural frequency ``w0 = |s|``, damping
+ratio ``zeta = -Re s / |s|`` and quality factor ``Q = 1 / (2 zeta)``.
+
+:meth:`LinearModel.to_statespace` eliminates the algebraic states (Kron reduction, the Schur complement of
+their block) and returns a ``control.StateSpace``.
+
 The operating point (:func:`operating_point`) is issue 2's relaxed equilibrium at the DC bias: the viscous
 branches relaxed (``xi = lam``), every segment at the bias voltage, no current, the film at rest.
 """
@@ -13,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
@@ -20,11 +34,20 @@ from scipy.optimize import brentq
 from .errors import SceneError
 from .system import DeaSystem
 
-#: transfer-function name -> unit (per volt of source voltage unless stated)
-TRANSFER_UNITS = {
-    "stretch": "1/V", "displacement_m": "m/V", "thickness_strain": "1/V", "blocked_force_N": "N/V",
-    "current_A": "A/V", "admittance_S": "S", "impedance_ohm": "ohm",
+#: transfer-function name -> (output signal, input signal, unit of the ratio). Signal names carry their units
+#: as dynsim's outputs do (``stretch`` and ``thickness_strain`` are dimensionless); the ratio's unit follows
+#: from them (docs/frequency.md, "Naming").
+TRANSFER = {
+    "stretch": ("stretch", "source_voltage_V", "1/V"),
+    "displacement_m": ("displacement_m", "source_voltage_V", "m/V"),
+    "thickness_strain": ("thickness_strain", "source_voltage_V", "1/V"),
+    "blocked_force_N": ("blocked_force_N", "source_voltage_V", "N/V"),
+    "current_A": ("current_A", "source_voltage_V", "A/V"),
+    "admittance_S": ("current_A", "tab_voltage_V", "S"),
+    "impedance_ohm": ("tab_voltage_V", "current_A", "ohm"),
 }
+#: transfer-function name -> unit
+TRANSFER_UNITS = {k: v[2] for k, v in TRANSFER.items()}
 
 
 def operating_point(system: DeaSystem, bias_V: float) -> np.ndarray:
@@ -58,8 +81,37 @@ def operating_point(system: DeaSystem, bias_V: float) -> np.ndarray:
     return y
 
 
-# below this many states a dense complex solve beats building and factoring a sparse matrix
+# below this many states a dense complex solve beats building and factoring a sparse matrix, and the dense
+# eigen-solve of the pencil takes under 0.2 s
 _DENSE_MAX = 200
+
+
+@dataclass(frozen=True)
+class Resonance:
+    """An oscillatory mode: the pole pair ``s = -zeta w0 +- j w0 sqrt(1 - zeta**2)`` of the linear model.
+
+    Attributes
+    ----------
+    f_Hz : float
+        Natural frequency ``|s| / (2 pi)`` [Hz].
+    damping_ratio : float
+        ``zeta = -Re s / |s|`` [1] (negative for an unstable mode).
+    quality_factor : float
+        ``Q = 1 / (2 zeta)`` [1] (inf when undamped).
+    """
+
+    f_Hz: float
+    damping_ratio: float
+    quality_factor: float
+
+    @classmethod
+    def from_pole(cls, s: complex) -> "Resonance":
+        w0 = abs(s)
+        zeta = -s.real / w0
+        return cls(float(w0 / (2 * np.pi)), float(zeta), float(0.5 / zeta) if zeta != 0 else float("inf"))
+
+    def to_dict(self) -> dict:
+        return {"f_Hz": self.f_Hz, "damping_ratio": self.damping_ratio, "quality_factor": self.quality_factor}
 
 
 @dataclass
@@ -73,6 +125,7 @@ class LinearModel:
     D: dict
     R_s: float
     meta: dict = field(default_factory=dict)
+    state_names: list = field(default_factory=list)  # with units, e.g. "segment_charge_over_C0[0]_V"
 
     def __post_init__(self) -> None:
         n = len(self.M)
@@ -139,6 +192,102 @@ class LinearModel:
         """Current per source voltage [S] (source resistance included)."""
         return self.response(omega, ["current_A"])["current_A"]
 
+    # -- modes ----------------------------------------------------------------------------------------
+    def poles(self) -> np.ndarray:
+        """Every finite eigenvalue ``s`` [1/s] of the pencil ``(A, M)``, ``A v = s M v`` (dense QZ)."""
+        alpha, beta = scipy.linalg.eig(self.A.toarray(), np.diag(self.M), right=False, homogeneous_eigvals=True)
+        finite = np.abs(beta) > 1e-10 * np.abs(alpha)  # beta = 0: an algebraic row's infinite eigenvalue
+        return alpha[finite] / beta[finite]
+
+    def refine_pole(self, s0: complex, rtol: float = 1e-12, max_iter: int = 12) -> complex:
+        """The eigenvalue of the pencil nearest a guess ``s0`` [1/s], by Rayleigh-quotient inverse iteration:
+        ``(A - sigma M) x_k+1 = M x_k``, ``s = sigma + <x_k, x_k+1>^-1 <x_k, x_k>``, one sparse LU per step."""
+        n = len(self.M)
+        Ms = sp.diags(self.M).tocsc()
+        x = np.ones(n, complex) / np.sqrt(n)
+        sigma = complex(s0)
+        for _ in range(max_iter):
+            try:
+                lu = spla.splu((self.A - sigma * Ms).tocsc().astype(complex))
+            except RuntimeError:  # exactly singular: sigma is an eigenvalue to working precision
+                return sigma
+            x_new = lu.solve(self.M * x)
+            nu = np.vdot(x, x_new) / np.vdot(x, x)  # 1 / (s - sigma) along x
+            s = sigma + 1.0 / nu
+            x = x_new / np.linalg.norm(x_new)
+            if abs(s - sigma) <= rtol * abs(s):
+                return complex(s)
+            sigma = s
+        return complex(sigma)
+
+    def resonances(self, f_band_Hz: tuple[float, float], guesses: np.ndarray | None = None) -> list[Resonance]:
+        """The oscillatory modes (complex pole pairs) with natural frequencies between ``f_lo / 2`` and
+        ``2 f_hi``, sorted by frequency.
+
+        Up to ``_DENSE_MAX`` states the candidates come from the dense eigen-solve; above, ``guesses`` (poles of
+        a coarser model of the same film, e.g. fewer electrode segments) stand in for them (without guesses a
+        large model is solved densely, slowly). Each candidate is then refined on this model by
+        :meth:`refine_pole` (QZ on the badly scaled pencil leaves residuals ~1e4 times larger)."""
+        lo, hi = 0.5 * f_band_Hz[0], 2.0 * f_band_Hz[1]
+
+        def oscillatory(s):
+            # a real pole may carry rounding noise in its imaginary part
+            s = np.asarray(s, complex)
+            return s[(s.imag > 1e-6 * np.abs(s)) & (np.abs(s) >= 2 * np.pi * lo) & (np.abs(s) <= 2 * np.pi * hi)]
+
+        candidates = self.poles() if len(self.M) <= _DENSE_MAX or guesses is None else guesses
+        s = oscillatory([self.refine_pole(g) for g in oscillatory(candidates)])
+        return sorted((Resonance.from_pole(complex(p)) for p in s), key=lambda r: r.f_Hz)
+
+    # -- state space ----------------------------------------------------------------------------------
+    def to_statespace(self, outputs: list[str] | None = None):
+        """The model as a ``control.StateSpace`` from the source voltage [V] to ``outputs``.
+
+        The algebraic states ``a`` (rows with ``M = 0``) are eliminated by the Schur complement of their
+        block (Kron reduction): ``x_a = -A_aa^-1 (A_ad x_d + B_a u)``, so that
+
+            x_d' = M_d^-1 (A_dd - A_da A_aa^-1 A_ad) x_d + M_d^-1 (B_d - A_da A_aa^-1 B_a) u
+            y    = (C_d - C_a A_aa^-1 A_ad) x_d + (D - C_a A_aa^-1 B_a) u
+
+        Parameters
+        ----------
+        outputs : list of str, optional
+            Among the linear outputs ``stretch`` [1/V], ``displacement_m`` [m/V], ``thickness_strain`` [1/V],
+            ``current_A`` [A/V] and, for a clamped film, ``blocked_force_N`` [N/V] (default: all of them).
+            Admittance and impedance are ratios of two signals (current over tab voltage), not outputs of
+            the source-driven system.
+
+        Returns
+        -------
+        control.StateSpace
+            Input ``source_voltage_V``; outputs named as asked (units in the names); states named by the
+            layout with their units. Dense matrices.
+        """
+        import control
+
+        outputs = list(outputs or self.C)
+        for o in outputs:
+            if o not in self.C:
+                raise ValueError(f"output {o!r}: valid outputs are {', '.join(self.C)}")
+        A = self.A.toarray()
+        d = self.M != 0.0
+        a = ~d
+        C = np.array([self.C[o] for o in outputs])
+        D = np.array([[self.D[o]] for o in outputs])
+        B = self.B[:, None]
+        Ad, Bd, Cd = A[np.ix_(d, d)], B[d], C[:, d]
+        if a.any():
+            Aaa = A[np.ix_(a, a)]
+            X = np.linalg.solve(Aaa, np.hstack([A[np.ix_(a, d)], B[a]]))  # A_aa^-1 [A_ad, B_a]
+            Ad = Ad - A[np.ix_(d, a)] @ X[:, :-1]
+            Bd = Bd - A[np.ix_(d, a)] @ X[:, -1:]
+            D = D - C[:, a] @ X[:, -1:]
+            Cd = Cd - C[:, a] @ X[:, :-1]
+        Minv = 1.0 / self.M[d]
+        names = [nm for nm, keep in zip(self.state_names, d) if keep] if self.state_names else None
+        return control.StateSpace(Minv[:, None] * Ad, Minv[:, None] * Bd, Cd, D, inputs=["source_voltage_V"],
+                                  outputs=outputs, states=names, name="dea_linear_model")
+
 
 def linearize(system: DeaSystem, t: float, y: np.ndarray) -> LinearModel:
     """Linear model of ``system`` at state ``y`` and time ``t``; the ledger quadratures are dropped (they
@@ -174,5 +323,7 @@ def linearize(system: DeaSystem, t: float, y: np.ndarray) -> LinearModel:
     keep = np.ones(n, bool)
     keep[system.sQ] = False
     idx = np.nonzero(keep)[0]
+    names = [nm if unit in ("-", "") else f"{nm}_{unit.replace('/', '_per_')}"
+             for nm, unit in zip(system.layout.names, system.layout.units)]
     return LinearModel(system.mass[idx], A[idx][:, idx].tocsc(), B[idx], {k: v[idx] for k, v in C.items()}, D,
-                       system.port.R_s, {"stretch": lam})
+                       system.port.R_s, {"stretch": lam}, [names[i] for i in idx])

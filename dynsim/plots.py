@@ -1,5 +1,6 @@
 """Plots. matplotlib is imported inside each function, never at import time. Each takes ``ax=`` and
-returns the figure."""
+returns the figure; without ``ax`` it makes one with pyplot. The library never chooses a matplotlib
+backend (that is the user's, or the CLI's: ``dynsim.cli`` selects Agg)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,7 @@ import numpy as np
 
 
 def _axes(ax=None):
-    import matplotlib
-
     if ax is None:
-        matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
@@ -21,6 +19,7 @@ def _axes(ax=None):
 
 
 def save(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` and close it (pyplot keeps every figure it made open until closed)."""
     import matplotlib.pyplot as plt
 
     fig.savefig(path, dpi=120)
@@ -66,9 +65,6 @@ def plot_blocking(result, ax=None):
 
 def plot_timeseries(t_s, series: dict, ax=None, xlabel: str = "time [s]"):
     """Several named time series on stacked axes (one per entry)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     n = len(series)
@@ -83,17 +79,17 @@ def plot_timeseries(t_s, series: dict, ax=None, xlabel: str = "time [s]"):
 
 
 def plot_loops(sweep, ax=None):
-    """Hysteresis loops over the last period: stretch and charge against terminal voltage, per frequency."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+    """Hysteresis loops over the last period: stretch and charge against terminal voltage, per frequency.
+    The loops of periodic steady states that did not converge are dashed and say so in the legend."""
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
     for st in sweep.states:
         v = st.series["terminal_voltage_V"]
-        a1.plot(np.r_[v, v[:1]], np.r_[st.series["stretch"], st.series["stretch"][:1]], label=f"{st.f_Hz:.3g} Hz")
-        a2.plot(np.r_[v, v[:1]], np.r_[st.series["charge_C"], st.series["charge_C"][:1]])
+        ls = "-" if st.converged else "--"
+        label = f"{st.f_Hz:.3g} Hz" + ("" if st.converged else f" (not converged in {st.periods} periods)")
+        a1.plot(np.r_[v, v[:1]], np.r_[st.series["stretch"], st.series["stretch"][:1]], ls=ls, label=label)
+        a2.plot(np.r_[v, v[:1]], np.r_[st.series["charge_C"], st.series["charge_C"][:1]], ls=ls)
     a1.set_xlabel("terminal voltage [V]")
     a1.set_ylabel("stretch [-]")
     a2.set_xlabel("terminal voltage [V]")

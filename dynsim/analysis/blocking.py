@@ -20,7 +20,7 @@ from ..errors import SceneError
 from ..frequency_response import FrequencyResponse
 from ..scene import Scene
 from ..plan import planned_system
-from .frequency import LargeSignalSweep, dc_bias, frequency_grid, large_signal, small_signal
+from .frequency import LargeSignalSweep, dc_bias, large_signal, small_signal
 
 
 def _line_3db() -> float:
@@ -48,7 +48,7 @@ class BlockingForce:
     def summary(self) -> dict:
         return {"blocking_force_dc_N": self.blocking_force_dc_N, "bandwidth_3db_Hz": self.bandwidth_3db_Hz,
                 "line_rc_bandwidth_3db_Hz": self.line_bandwidth_3db_Hz, "electrode_resistance_ohm": self.R_line_ohm,
-                "capacitance_F": self.C_F}
+                "capacitance_F": self.C_F, "resonances": self.small_signal.meta.get("resonances", [])}
 
 
 def clamped(scene: Scene) -> Scene:
@@ -68,14 +68,14 @@ def blocking_force(scene: Scene, f_Hz: np.ndarray | None = None, large: bool = T
     if bias == 0.0:
         raise SceneError("drive.bias_V", 0.0, "a non-zero DC bias: without it the force has no first harmonic "
                                                "(it moves at 2f)")
-    f_Hz = frequency_grid(sc) if f_Hz is None else np.asarray(f_Hz, float)
     ss = small_signal(sc, f_Hz, ["blocked_force_N"])["blocked_force_N"]
+    f_Hz = ss.f_Hz
     system = planned_system(sc)
     mech, lam = system.mech, system.lam0
     e = mech.maxwell_coefficient(lam)
     F_dc = mech.face_area * e * bias**2
     dF_dV_dc = mech.face_area * e * 2 * bias  # per volt at DC: the normalization of the AC response
-    ss_n = FrequencyResponse(f_Hz, ss.data / dF_dV_dc, "blocked_force_normalized", "-", meta=ss.meta)
+    ss_n = ss.normalized_to(dF_dV_dc, "blocked_force_normalized")
     R_sq, _ = system.sheet(lam, lam)
     R, _ = system.line.line_resistance(R_sq, 0.0, lam)
     C = float(mech.capacitance(lam))
@@ -85,7 +85,7 @@ def blocking_force(scene: Scene, f_Hz: np.ndarray | None = None, large: bool = T
         sweep = large_signal(sc, f_ls, outputs=["reaction_force_N"])
         fund = sweep.fundamental("reaction_force_N", "N/V")
         # the clamp's reaction is minus the force the film exerts on it
-        ls_n = FrequencyResponse(f_ls, -fund.data / dF_dV_dc, "blocked_force_normalized", "-",
-                                 meta={"view": "large signal", "amplitude_V": sc.drive.amplitude_V})
+        ls_n = FrequencyResponse(f_ls, -fund.data, "blocked_force_N", "N/V", meta=fund.meta,
+                                 converged=fund.converged).normalized_to(dF_dV_dc, "blocked_force_normalized")
     return BlockingForce(ss_n, ls_n, float(F_dc), ss_n.bandwidth_3db_Hz(),
                          LINE_3DB_wRC / (2 * np.pi * R * C) if R > 0 else float("inf"), float(R), C, sweep)
