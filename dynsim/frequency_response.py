@@ -179,7 +179,7 @@ class FrequencyResponse:
         ax_m, ax_p = ax if isinstance(ax, (list, tuple, np.ndarray)) else (ax, None)
         bad = self._unconverged()
         ax_m.semilogx(self.f_Hz, self.dB, label=label or self.name, **kw)
-        ax_m.set_ylabel(f"|{self.name}| [dB re 1 {self.unit}]")
+        ax_m.set_ylabel(f"|{self.name}| [dB]" if unit_tag(self.unit) == "1" else f"|{self.name}| [dB re 1 {self.unit}]")
         ax_m.grid(True, which="both", alpha=0.3)
         if bad.any():
             ax_m.semilogx(self.f_Hz[bad], self.dB[bad], "x", color="red", ms=9, mew=2, ls="none",

@@ -193,7 +193,8 @@ def run_blocking(scene: Scene, out: Path) -> dict:
             b.large_signal.bode(ax=fig.axes, label="large signal", marker="o", ls="none", mfc="none")
         if b.bandwidth_3db_Hz:
             for ax in fig.axes:
-                ax.axvline(b.bandwidth_3db_Hz, color="r", ls=":", lw=1)
+                ax.axvline(b.bandwidth_3db_Hz, color="r", ls=":", lw=1,
+                           label=f"-3 dB bandwidth {b.bandwidth_3db_Hz:.4g} Hz" if ax is fig.axes[0] else None)
         fig.axes[0].legend(fontsize=8)
         plots.save(fig, out / "blocking_force.png")
         files.append("blocking_force.png")

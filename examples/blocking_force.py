@@ -34,7 +34,10 @@ def main(out: Path) -> None:
         est.append(b.line_bandwidth_3db_Hz)
         a1.semilogx(b.small_signal.f_Hz, b.small_signal.dB, label=f"{r:.0e} ohm/sq")
         if b.large_signal is not None:
-            a1.semilogx(b.large_signal.f_Hz, b.large_signal.dB, "ko", mfc="none", label="large signal (1 %)")
+            ls = b.large_signal
+            a1.semilogx(ls.f_Hz, ls.dB, "ko", mfc="none", label="large signal (1 %)")
+            if not ls.converged.all():  # periodic steady states that did not converge: say so
+                a1.semilogx(ls.f_Hz[~ls.converged], ls.dB[~ls.converged], "rx", ms=9, mew=2, label="not converged")
     a1.axhline(-3, color="k", ls=":", lw=1)
     a1.set_xlabel("frequency [Hz]")
     a1.set_ylabel("blocking force / DC [dB]")

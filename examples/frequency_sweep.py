@@ -3,7 +3,9 @@
 
     .venv/bin/python examples/frequency_sweep.py [OUT_DIR]
 
-Writes OUT_DIR/frequency_sweep.png (stretch and current, both views) and frequency_sweep.csv.
+Writes OUT_DIR/frequency_sweep.png (stretch and current, both views; large-signal points that did not converge
+are red crosses) and frequency_sweep.csv, and prints the resonances of the linear model (poles of the pencil
+(A, M)) and each periodic steady state's convergence.
 """
 
 import sys
@@ -42,11 +44,16 @@ def main(out: Path) -> None:
                                fontsize=9)
     fig.savefig(out / "frequency_sweep.png", dpi=120)
     ss["stretch"].to_csv(out / "frequency_sweep.csv")
-    peak = ss["stretch"].f_Hz[np.argmax(ss["stretch"].magnitude)]
-    print(f"resonance of the stretch response: {peak:.1f} Hz; small signal {t_ss:.3f} s, large signal {t_ls:.1f} s")
+    k = int(np.argmax(ss["stretch"].magnitude))
+    print(f"peak of the stretch response: {ss['stretch'].dB[k]:.2f} dB re 1 1/V at {ss['stretch'].f_Hz[k]:.2f} Hz; "
+          f"small signal {t_ss:.3f} s, large signal {t_ls:.1f} s")
+    for r in ss["stretch"].meta["resonances"]:
+        print(f"  resonance (pole pair of the linear model): {r['f_Hz']:.2f} Hz, damping ratio "
+              f"{r['damping_ratio']:.4f}, Q {r['quality_factor']:.1f}")
     for st in ls.states:
         print(f"  {st.f_Hz:8.1f} Hz: periodic steady state after {st.periods} periods "
-              f"(converged {st.converged}, last change {st.last_change:.1e}), THD {st.thd('stretch'):.2e}")
+              f"(converged {st.converged}, last change {st.last_change:.1e}; start: {st.start}), "
+              f"THD {st.thd('stretch'):.2e}")
     print(f"wrote {out}/frequency_sweep.png")
 
 
