@@ -107,17 +107,6 @@ def _fr_summary(frs: dict) -> dict:
     return out
 
 
-def _mark_resonances(fig, resonances: list[dict], f_Hz) -> None:
-    """Dotted vertical lines at the natural frequencies of the resonances inside the plotted band."""
-    for r in resonances:
-        if f_Hz[0] <= r["f_Hz"] <= f_Hz[-1]:
-            for ax in fig.axes:
-                ax.axvline(r["f_Hz"], color="0.5", ls=":", lw=1)
-            fig.axes[0].annotate(f"{r['f_Hz']:.4g} Hz, Q {r['quality_factor']:.3g}", (r["f_Hz"], 1.0),
-                                 xycoords=("data", "axes fraction"), xytext=(3, -10), textcoords="offset points",
-                                 fontsize=7, color="0.3")
-
-
 def run_small_signal(scene: Scene, out: Path) -> dict:
     """Small-signal transfer functions about the DC operating point: ``frequency.csv``, Bode/Nyquist plots;
     summary ``frequency`` with the resonances (poles of the linear model)."""
@@ -132,7 +121,7 @@ def run_small_signal(scene: Scene, out: Path) -> dict:
     if scene.outputs.plots:
         for n, fr in frs.items():
             fig = fr.bode()
-            _mark_resonances(fig, meta["resonances"], fr.f_Hz)
+            plots.mark_resonances(fig, meta["resonances"], fr.f_Hz)
             plots.save(fig, out / f"bode_{n}.png")
             files.append(f"bode_{n}.png")
         if "admittance_S" in frs:
@@ -161,7 +150,7 @@ def run_large_signal(scene: Scene, out: Path) -> dict:
             fig = ss[n].bode(label=f"small signal ({len(ss[n].f_Hz)} points)")
             fund[n].bode(ax=fig.axes, label=f"large signal, fundamental ({sweep.amplitude_V:g} V about "
                                             f"{sweep.bias_V:g} V)", marker="o", ls="none", mfc="none")
-            _mark_resonances(fig, meta["resonances"], ss[n].f_Hz)
+            plots.mark_resonances(fig, meta["resonances"], ss[n].f_Hz)
             fig.axes[0].legend(fontsize=8)
             plots.save(fig, out / f"bode_{n}.png")
             files.append(f"bode_{n}.png")

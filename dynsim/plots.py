@@ -98,3 +98,16 @@ def plot_loops(sweep, ax=None):
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
     return fig
+
+
+def mark_resonances(fig, resonances: list[dict], f_Hz) -> None:
+    """Dotted vertical lines at the natural frequencies of ``resonances`` (``{f_Hz, quality_factor}`` dicts,
+    e.g. ``meta["resonances"]`` of a small-signal response) inside the plotted band ``f_Hz``, on every axis
+    of ``fig``, labelled with frequency and Q."""
+    for r in resonances:
+        if f_Hz[0] <= r["f_Hz"] <= f_Hz[-1]:
+            for ax in fig.axes:
+                ax.axvline(r["f_Hz"], color="0.5", ls=":", lw=1)
+            fig.axes[0].annotate(f"{r['f_Hz']:.4g} Hz, Q {r['quality_factor']:.3g}", (r["f_Hz"], 1.0),
+                                 xycoords=("data", "axes fraction"), xytext=(3, -10), textcoords="offset points",
+                                 fontsize=7, color="0.3")
