@@ -80,6 +80,11 @@ def resonances(scene: Scene, lm: LinearModel | None = None, band_Hz: tuple[float
     the band (default: the scene's ``f_start_Hz .. f_stop_Hz``). Up to ``_DENSE_MAX`` states the pencil is
     solved densely; above, the poles of the same scene on a ``_COARSE_SEGMENTS``-segment ladder seed an
     inverse iteration on the full model.
+
+    Returns
+    -------
+    list of Resonance
+        ``f_Hz`` (natural frequency [Hz]), ``damping_ratio`` [1], ``quality_factor`` [1], by frequency.
     """
     band_Hz = band_Hz or (scene.analysis.f_start_Hz, scene.analysis.f_stop_Hz)
     if lm is None:
@@ -170,6 +175,11 @@ def statespace(scene: Scene, outputs: list[str] | None = None):
     Input ``source_voltage_V`` [V]; outputs among ``stretch``, ``displacement_m``, ``thickness_strain``,
     ``current_A`` and (clamped films) ``blocked_force_N`` (default: all); algebraic states eliminated
     (:meth:`dynsim.linearize.LinearModel.to_statespace`). Needs python-control.
+
+    Returns
+    -------
+    control.StateSpace
+        Time in s; input in V; outputs in their units per the names (``current_A`` in A, ...).
     """
     system = planned_system(scene)
     return linearize(system, 0.0, operating_point(system, dc_bias(scene))).to_statespace(outputs)
