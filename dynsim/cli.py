@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import threading
@@ -224,8 +225,18 @@ def _sigterm_raises() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _use_agg() -> None:
+    """The CLI writes PNG files: Agg is its choice of backend, never the library's. Without importing
+    matplotlib (a run without plots need not pay for it) unless it is already imported."""
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _use_agg()
     args = _parser().parse_args(argv)
     args.argv = argv
     with _sigterm_raises():
