@@ -433,3 +433,256 @@ def newton_matrix(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, 
             else:
                 JJ[rows[k], cols[k]] = -vals[k]
 
+
+
+# -- compiled IDA callbacks (dynsim.ida_direct, issue 12) -------------------------------------------------
+# They live here, beside the functions they call: numba keys a cached function on its own file only, so a
+# cfunc in another module would keep an inlined copy of an older kernel after this file changes. They are
+# built on first use (:func:`ida_callbacks`), so importing the kernel compiles and loads nothing more.
+#
+# Everything scene-dependent reaches them through IDA's ``user_data``: a table of ``void*`` (slots ``T_*``)
+# pointing at the arrays of :class:`dynsim.ida_direct._UserData`; one compiled cfunc serves every scene.
+
+(T_DIMS, T_SCAL, T_CNT, T_P, T_B, T_MASS, T_S, T_ROWS, T_COLS, T_KEEP, T_VALS, T_PWL_T, T_PWL_V) = range(13)
+N_TABLE = 13
+# int64 sizes and codes
+(D_N, D_NP, D_K, D_NS, D_NPAT, D_SLOT, D_BAND, D_MU, D_ML, D_SMU, D_LDIM, D_BSLOT, D_WAVE, D_NPWL,
+ D_STEPS, D_RATE, D_IL, D_NROOT, D_ROOT) = range(19)
+MAX_ROOTS = 4
+N_DIMS = D_ROOT + MAX_ROOTS  # D_ROOT.. : the event codes, in the system's event order
+# float64 scalars: the drive (blocks.drive.Waveform), the stretch inputs, the event constants
+(S_BIAS, S_AMP, S_FREQ, S_START, S_RISE, S_DUTY, S_STEP_DUR, S_STEP_V, S_LAM_MAX, S_LAM0, S_LAM_P,
+ S_LAST_T, S_JM, S_MULT, S_PERC_D, S_PERC_A0, S_PERC_FLOOR, S_PERC_MEM) = range(18)
+N_SCAL = 18
+# int64 counters: residual and Jacobian calls, distinct residual times (step attempts), root calls
+(C_RES, C_JAC, C_TDISTINCT, C_ROOT) = range(4)
+N_CNT = 4
+WAVE_CODES = {"dc": 0, "step": 1, "ramp": 1, "sine": 2, "square": 3, "staircase": 4, "pwl": 5}
+ROOT_CODES = {"gent_lock": 0, "percolation_loss": 1}
+
+
+@njit(cache=True)
+def _ramp01_c(x):
+    return 0.0 if x <= 0.0 else 1.0 if x >= 1.0 else x
+
+
+@njit(cache=True)
+def _trapezoid_c(s, t):
+    """blocks.drive.Waveform._trapezoid, the same expressions in the same order."""
+    T = 1.0 / s[S_FREQ]
+    tr = min(s[S_RISE], 0.25 * T)
+    high = s[S_DUTY] * T
+    if not t >= s[S_START]:
+        return -1.0
+    x = (t - s[S_START]) % T
+    if x < tr:
+        return -1.0 + 2.0 * x / tr
+    if x < high:
+        return 1.0
+    if x < high + tr:
+        return 1.0 - 2.0 * (x - high) / tr
+    return -1.0
+
+
+@njit(cache=True)
+def waveform_value(kind, s, tp, vp, steps, t):
+    """v_s(t) [V]: the compiled twin of ``blocks.drive.Waveform.__call__`` (``kind`` a WAVE_CODES value, the
+    drive's numbers in ``s``, a pwl's corners in ``tp``, ``vp``); the same expressions in the same order, so
+    the value is the same to the bit."""
+    if kind == 0:
+        shape = s[S_AMP]
+    elif kind == 1:
+        shape = s[S_AMP] * _ramp01_c((t - s[S_START]) / s[S_RISE])
+    elif kind == 2:
+        shape = s[S_AMP] * math.sin(2.0 * math.pi * s[S_FREQ] * t)
+    elif kind == 3:
+        shape = s[S_AMP] * _trapezoid_c(s, t)
+    elif kind == 4:
+        k = math.floor((t - s[S_START]) / s[S_STEP_DUR]) if t >= s[S_START] else -1
+        k = min(k, steps - 1)
+        frac = _ramp01_c((t - s[S_START] - max(k, 0) * s[S_STEP_DUR]) / s[S_RISE]) if k >= 0 else 0.0
+        shape = s[S_STEP_V] * (max(k, 0) + frac) if k >= 0 else 0.0
+    else:
+        shape = np.interp(t, tp, vp)
+    return s[S_BIAS] + shape
+
+
+@njit(cache=True)
+def waveform_rate(kind, s, tp, vp, steps, t):
+    """dv_s/dt [V/s]: the compiled twin of ``blocks.drive.Waveform.rate`` (left limit at a corner)."""
+    if kind == 0:
+        return 0.0
+    if kind == 1:
+        return s[S_AMP] / s[S_RISE] if 0.0 < t - s[S_START] <= s[S_RISE] else 0.0
+    if kind == 2:
+        omega = 2.0 * math.pi * s[S_FREQ]
+        return s[S_AMP] * omega * math.cos(omega * t)
+    if kind == 3:
+        if t <= s[S_START]:
+            return 0.0
+        T = 1.0 / s[S_FREQ]
+        tr = min(s[S_RISE], 0.25 * T)
+        high = s[S_DUTY] * T
+        x = (t - s[S_START]) % T
+        x = T if x == 0.0 else x
+        if x <= tr:
+            return 2.0 * s[S_AMP] / tr
+        if high < x <= high + tr:
+            return -2.0 * s[S_AMP] / tr
+        return 0.0
+    if kind == 4:
+        if t <= s[S_START]:
+            return 0.0
+        x = t - s[S_START]
+        k = math.ceil(x / s[S_STEP_DUR]) - 1
+        return s[S_STEP_V] / s[S_RISE] if k < steps and x - k * s[S_STEP_DUR] <= s[S_RISE] else 0.0
+    k = np.searchsorted(tp, t, side="left") - 1
+    if k < 0 or k >= len(tp) - 1:
+        return 0.0
+    return (vp[k + 1] - vp[k]) / (tp[k + 1] - tp[k])
+
+
+@njit(cache=True)
+def event_value(code, s, lam):
+    """g of one physical event at stretch ``lam`` (zero at the event), the compiled twin of the blocks'
+    closures: ``gent_lock`` (blocks.membrane) and ``percolation_loss`` (blocks.electrode). Float exponents
+    call ``pow`` as CPython does."""
+    if code == 0:
+        I1 = 2.0 * lam**2.0 + lam**-4.0 if s[S_MULT] == 2.0 else lam**2.0 + 1.0 + lam**-2.0
+        return 1.0 - (I1 - 3.0) / s[S_JM] - 0.01
+    lam_max = max(s[S_LAM_MAX], lam)
+    A_rel = (lam**2.0 if s[S_MULT] == 2.0 else lam) / s[S_PERC_A0]
+    X = s[S_PERC_D] / A_rel
+    if s[S_PERC_MEM] != 0.0:
+        X = X - (lam_max / lam if lam < lam_max else 1.0)
+    else:
+        X = X - 1.0
+    return X / (s[S_PERC_D] - 1.0) - s[S_PERC_FLOOR]
+
+
+@njit(cache=True)
+def newton_band(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, band, smu, ldim):
+    """:func:`newton_matrix` of band storage written straight into SUNDIALS' band array
+    (``A[i, j] = band[j * ldim + i - j + smu]``, zeroed by IDA before each call): the same entries as the
+    full array that scikit-sundae copies the band out of, without its n x n memory."""
+    jacobian(t, y, vs, lam_max, P, B, S, vals)
+    for i in range(len(mass)):
+        band[i * ldim + smu] = cj * mass[i]
+    for k in range(len(rows)):
+        if keep[k]:
+            r, c = rows[k], cols[k]
+            if r == c:
+                band[c * ldim + smu] -= vals[k]
+            else:
+                band[c * ldim + r - c + smu] = -vals[k]
+
+
+_CALLBACKS = None
+
+
+def ida_callbacks():
+    """(residual, Jacobian, root) as numba cfuncs with IDA's C signatures (SUNDIALS 7: ``IDAResFn``,
+    ``IDALsJacFn``, ``IDARootFn``), compiled or loaded from numba's cache on the first call. Each returns -1
+    (unrecoverable) when the compiled code raised and the residual returns 1 (recoverable) when a value is
+    not finite: numba would otherwise print the exception and return 0, which IDA takes as success."""
+    global _CALLBACKS
+    if _CALLBACKS is not None:
+        return _CALLBACKS
+    from numba import carray, cfunc, types
+
+    vp = types.voidptr
+    nvec = types.CPointer(types.CPointer(vp))  # N_Vector / SUNMatrix as void***: content at [0]
+    table = types.CPointer(vp)
+    res_sig = types.int32(types.float64, nvec, nvec, nvec, table)
+    jac_sig = types.int32(types.float64, types.float64, nvec, nvec, nvec, nvec, table, nvec, nvec, nvec)
+    root_sig = types.int32(types.float64, nvec, nvec, types.CPointer(types.float64), table)
+
+    @cfunc(res_sig, cache=True)
+    def residual_cb(t, yy, yp, rr, ud):
+        dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
+        scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
+        cnt = carray(ud[T_CNT], N_CNT, dtype=np.int64)
+        n, slot = dims[D_N], dims[D_SLOT]
+        cnt[C_RES] += 1
+        if t != scal[S_LAST_T]:
+            scal[S_LAST_T] = t
+            cnt[C_TDISTINCT] += 1
+        y = carray(yy[0][slot], n, dtype=np.float64)
+        ypa = carray(yp[0][slot], n, dtype=np.float64)
+        res = carray(rr[0][slot], n, dtype=np.float64)
+        P = carray(ud[T_P], dims[D_NP], dtype=np.float64)
+        B = carray(ud[T_B], (dims[D_K], 3), dtype=np.float64)
+        mass = carray(ud[T_MASS], n, dtype=np.float64)
+        tp = carray(ud[T_PWL_T], dims[D_NPWL], dtype=np.float64)
+        vp_ = carray(ud[T_PWL_V], dims[D_NPWL], dtype=np.float64)
+        kind, steps = dims[D_WAVE], dims[D_STEPS]
+        failed = False
+        try:
+            vs = waveform_value(kind, scal, tp, vp_, steps, t)
+            rate = waveform_rate(kind, scal, tp, vp_, steps, t) if dims[D_RATE] != 0 else 0.0
+            residual(t, y, ypa, mass, vs, rate, scal[S_LAM_P], 0.0, scal[S_LAM_MAX], P, B, res)
+        except Exception:  # noqa: BLE001
+            failed = True
+        if failed:
+            return -1
+        for i in range(n):
+            if not math.isfinite(res[i]):
+                return 1  # a Newton iterate left the physical domain: IDA retries with a smaller step
+        return 0
+
+    @cfunc(jac_sig, cache=True)
+    def jacobian_cb(t, cj, yy, yp, rr, JJ, ud, tmp1, tmp2, tmp3):
+        dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
+        scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
+        cnt = carray(ud[T_CNT], N_CNT, dtype=np.int64)
+        n, slot, npat = dims[D_N], dims[D_SLOT], dims[D_NPAT]
+        cnt[C_JAC] += 1
+        y = carray(yy[0][slot], n, dtype=np.float64)
+        P = carray(ud[T_P], dims[D_NP], dtype=np.float64)
+        B = carray(ud[T_B], (dims[D_K], 3), dtype=np.float64)
+        mass = carray(ud[T_MASS], n, dtype=np.float64)
+        S = carray(ud[T_S], dims[D_NS], dtype=np.int64)
+        rows_ = carray(ud[T_ROWS], npat, dtype=np.int64)
+        cols_ = carray(ud[T_COLS], npat, dtype=np.int64)
+        keep = carray(ud[T_KEEP], npat, dtype=np.bool_)
+        vals = carray(ud[T_VALS], npat, dtype=np.float64)
+        tp = carray(ud[T_PWL_T], dims[D_NPWL], dtype=np.float64)
+        vp_ = carray(ud[T_PWL_V], dims[D_NPWL], dtype=np.float64)
+        failed = False
+        try:
+            vs = waveform_value(dims[D_WAVE], scal, tp, vp_, dims[D_STEPS], t)
+            if dims[D_BAND] == 0:
+                # column-major data[j * n + i]: its transpose is the C-ordered JJ[i, j] the kernel writes
+                A = carray(JJ[0][slot], (n, n), dtype=np.float64).T
+                newton_matrix(t, y, vs, scal[S_LAM_MAX], P, B, S, rows_, cols_, keep, mass, cj, vals, A, True)
+            else:
+                ldim = dims[D_LDIM]
+                band = carray(JJ[0][dims[D_BSLOT]], n * ldim, dtype=np.float64)
+                newton_band(t, y, vs, scal[S_LAM_MAX], P, B, S, rows_, cols_, keep, mass, cj, vals, band,
+                            dims[D_SMU], ldim)
+        except Exception:  # noqa: BLE001
+            failed = True
+        if failed:
+            return -1
+        return 0
+
+    @cfunc(root_sig, cache=True)
+    def root_cb(t, yy, yp, gout, ud):
+        dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
+        scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
+        cnt = carray(ud[T_CNT], N_CNT, dtype=np.int64)
+        cnt[C_ROOT] += 1
+        y = carray(yy[0][dims[D_SLOT]], dims[D_N], dtype=np.float64)
+        lam = y[dims[D_IL]] + scal[S_LAM0]
+        failed = False
+        try:
+            for r in range(dims[D_NROOT]):
+                gout[r] = event_value(dims[D_ROOT + r], scal, lam)
+        except Exception:  # noqa: BLE001
+            failed = True
+        if failed:
+            return -1
+        return 0
+
+    _CALLBACKS = (residual_cb, jacobian_cb, root_cb)
+    return _CALLBACKS
