@@ -209,11 +209,12 @@ def test_a_raising_or_non_finite_residual_is_a_failure_never_a_success(index, va
 
 
 def test_memory_is_flat_over_repeated_solves():
-    # 67 states, dense: one leaked solver (context, IDA memory, 67 x 67 matrix, vectors) is about 60 kB
+    # 259 states, band: IDA's memory alone (about 25 vectors of 259 doubles) is about 50 kB per leaked solver
     sim = Simulation(Scene.from_toml(SCENES / "vhb_step.toml").replace(analysis={"t_end_s": 0.002,
-                                                                                  "segments": 64}))
+                                                                                  "segments": 256}))
     args = (sim.system, 0.002, sim.tolerances)
-    kw = dict(first_step=sim.plan.first_step, event_policy=sim.plan.events, output_times=np.linspace(0, 0.002, 101))
+    kw = dict(storage="band", first_step=sim.plan.first_step, event_policy=sim.plan.events,
+              output_times=np.linspace(0, 0.002, 11))
 
     def rss_mb():
         with open("/proc/self/statm") as f:
@@ -226,4 +227,4 @@ def test_memory_is_flat_over_repeated_solves():
     for _ in range(200):
         D.integrate_direct(*args, **kw)
     gc.collect()
-    assert rss_mb() - before < 3.0  # a leaked context, vector or matrix per solve would be > 5 MB here
+    assert rss_mb() - before < 3.0  # a leaked IDA memory per solve is about 10 MB here
