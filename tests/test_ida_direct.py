@@ -228,3 +228,16 @@ def test_memory_is_flat_over_repeated_solves():
         D.integrate_direct(*args, **kw)
     gc.collect()
     assert rss_mb() - before < 3.0  # a leaked IDA memory per solve is about 10 MB here
+
+
+def test_a_flagged_event_is_reported_once_across_later_restarts():
+    """scikit-sundae keeps every root of a solver's life, so solve.integrate reports a flagged event again in
+    each later segment; the compiled path reports each crossing once (the trajectories are the same)."""
+    scene = Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(
+        electrodes={"memory": False}, events={"pull_in": "off", "percolation_loss": "flag", "gent_lock": "off"},
+        drive={"waveform": "pwl", "times_s": [0.0, 1e-4, 1.5e-3, 1.8e-3], "voltages_V": [0.0, 2500.0, 2500.0, 2500.0]},
+        analysis={"t_end_s": 2e-3})
+    ref, (t, Y, _, st), _ = run_both(scene)
+    np.testing.assert_array_equal(Y, ref.y)
+    times = [e[1] for e in st["events"]]
+    assert times == sorted(set(times)) == sorted({e.time_s for e in ref.events}) and len(times) >= 1
