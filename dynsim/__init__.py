@@ -6,6 +6,7 @@ scene -> plan -> system -> solve | linearize -> result -> analyses (docs/archite
 
 from .errors import DynsimError, SceneError, SolverError, SpiceError
 from .scene import Scene
+from .sweep import sweep  # the function; its module: ``from dynsim.sweep import ...`` (docs/sweeps.md)
 
-__all__ = ["Scene", "DynsimError", "SceneError", "SolverError", "SpiceError"]
+__all__ = ["Scene", "sweep", "DynsimError", "SceneError", "SolverError", "SpiceError"]
 __version__ = "0.1.0"

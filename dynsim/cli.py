@@ -1,4 +1,5 @@
-"""Command line: ``dynsim run``, ``dynsim netlist``, ``dynsim crosscheck``, ``dynsim scenes``, ``dynsim keys``.
+"""Command line: ``dynsim run``, ``dynsim netlist``, ``dynsim crosscheck``, ``dynsim sweep``, ``dynsim scenes``,
+``dynsim keys``.
 
 Exit status (docs/cli.md): 0 success; 2 a bad scene or a bad argument, reported before anything is solved
 or written, naming the key or argument, its value and what is valid; 1 a run that failed (a solver failure
@@ -37,6 +38,16 @@ def _timeout(text: str) -> float:
         value = math.nan
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text!r} is invalid: a number of seconds, 0 < value < inf")
+    return value
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: a whole number of worker processes >= 1")
     return value
 
 
@@ -81,6 +92,31 @@ def _parser() -> argparse.ArgumentParser:
                     help="longest ngspice run (default 900 s); from 32 segments on, a short calibration run "
                          "estimates ngspice's time first (printed to stderr) and a run estimated to exceed the "
                          "timeout is refused")
+    sw = sub.add_parser("sweep", help="run a scene's analysis over a grid of parameter values (resumable)",
+                        description="Run SCENE's analysis at every point of a grid: the product of the --set axes "
+                                    "(or with --zip the axes side by side). Every point's scene is validated before "
+                                    "any runs (a bad key or value exits 2 naming the point and key; nothing written). "
+                                    "Each point is stored as it finishes in DIR/points/<hash>/ (summary.json and "
+                                    "the job's files; a failed point's error.json), keyed by a hash of its resolved "
+                                    "parameters, so the same command resumes an interrupted sweep and reuses what "
+                                    "is there; DIR/sweep.csv (and sweep.parquet with pyarrow) tabulates every point. "
+                                    "See docs/sweeps.md.")
+    sw.add_argument("scene", help=_SCENE_HELP)
+    sw.add_argument("--set", action="append", required=True, dest="axes", metavar="KEY=VALUES",
+                    help="an axis: a dotted scene key (drive.frequency_Hz) or seed, and its values: a list 1,2,5, "
+                         "lin:START:STOP:COUNT or log:START:STOP:COUNT; repeat for more axes")
+    sw.add_argument("--out", "-o", required=True, type=_output_path,
+                    help="the sweep's directory: new, empty, or an earlier sweep's (its points are reused)")
+    sw.add_argument("--zip", action="store_true", help="zip the axes (equal lengths) instead of their product")
+    sw.add_argument("--executor", choices=("local", "dask"), default="local",
+                    help="local: a process pool on this machine (default); dask: a Dask cluster (--scheduler)")
+    sw.add_argument("--workers", type=_workers, metavar="N",
+                    help="local worker processes (default: the CPUs; 1 runs the points in this process)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="with --executor dask: the scheduler, tcp://host:8786")
+    sw.add_argument("--plots", action="store_true", help="write each point's PNG plots (default: none)")
+    sw.add_argument("--retry-failed", action="store_true",
+                    help="run again points recorded as failed (default: keep their recorded error)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar (shown only on a terminal anyway)")
     sub.add_parser("scenes", help="list the built-in example scenes",
                    description="List the built-in example scenes with their descriptions and file paths.")
     k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
@@ -202,6 +238,63 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _dask_client(args):
+    """The Dask client of ``--executor dask --scheduler ADDRESS`` (ArgumentError naming the option)."""
+    if not args.scheduler:
+        raise ArgumentError("--scheduler", None, "the address of a Dask scheduler (tcp://host:8786) with --executor dask")
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ArgumentError("--executor", "dask", "an installed executor",
+                            "Dask is an optional extra: pip install 'dynsim[sweep]'") from None
+    try:
+        return Client(args.scheduler, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ArgumentError("--scheduler", args.scheduler, "the address of a running Dask scheduler", str(exc)) from None
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import parse_set, points, sweep
+
+    def action(scene, source):
+        grid = {}
+        for text in args.axes:
+            axis = parse_set(text)
+            if axis.key in grid:
+                raise ArgumentError("--set", text, "each key once", f"{axis.key} is already an axis")
+            grid[axis.key] = axis
+        if args.executor != "dask" and args.scheduler:
+            raise ArgumentError("--scheduler", args.scheduler, "only with --executor dask")
+        if args.executor == "dask" and args.workers:
+            raise ArgumentError("--workers", args.workers, "only with --executor local (a Dask cluster has its own)")
+        points(scene, grid, zip=args.zip)  # every point valid before a cluster is contacted
+        client = _dask_client(args) if args.executor == "dask" else None
+        try:
+            return sweep(scene, grid, client, args.out, zip=args.zip, workers=args.workers, plots=args.plots,
+                         progress=False if args.no_progress else None, retry_failed=args.retry_failed,
+                         source=source, command=args.argv)
+        finally:
+            if client is not None:
+                client.close()
+
+    try:
+        status, scene, result = _guarded(args, action, "sweep failed")
+    except (KeyboardInterrupt, Terminated) as exc:
+        name = "SIGINT" if isinstance(exc, KeyboardInterrupt) else "SIGTERM"
+        print(f"dynsim: sweep interrupted ({name}); the finished points are in {args.out}/points: the same "
+              "command resumes the sweep", file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 143
+    if status:
+        return status
+    n, failed = len(result.points), result.failed
+    print(f"dynsim: {scene.name} sweep ({scene.analysis.kind}): {n} points, {result.ran} run, "
+          f"{n - result.ran} reused, {len(failed)} failed -> {args.out}/sweep.csv")
+    for p in failed:
+        print(f"  point {p.point.index} ({p.point.hash}) failed: {p.error['type']}: {p.error['message']}",
+              file=sys.stderr)
+    return 0
+
+
 class Terminated(BaseException):
     """SIGTERM, raised as an exception so that temporary files and directories are removed on the way out.
 
@@ -249,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _cmd_netlist(args)
             if args.command == "crosscheck":
                 return _cmd_crosscheck(args)
+            if args.command == "sweep":
+                return _cmd_sweep(args)
             return _cmd_run(args)
         except KeyboardInterrupt:
             print("dynsim: interrupted (SIGINT); outputs are as they were before the run", file=sys.stderr)
