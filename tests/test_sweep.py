@@ -251,3 +251,36 @@ def test_dask_cluster_matches_a_serial_run_bit_for_bit(tmp_path, serial_referenc
     for (h, _, _, files) in serial_reference:
         for name, data in files.items():
             assert (tmp_path / "cli" / "points" / h / name).read_bytes() == data
+
+
+# -- plots ------------------------------------------------------------------------------------------------------
+def test_map_and_scalar_plots_put_each_point_where_it_belongs():
+    """V_EMI = phi~ H sqrt(mu/eps) over thickness (x, log range) and shear modulus (y): the map's cell (j, i)
+    holds the closed form at (H_i, mu_j); the line plot draws V against H on a log axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # the test chooses the backend (the library never does)
+    import matplotlib.pyplot as plt
+    from dynsim.sweep_plots import grid, plot_map, plot_scalar
+
+    r = sweep(builtin.load("seed_emi"), {"elastomer.shear_modulus_Pa": [5e4, 2e5],
+                                         "device.layer_thickness_m": "log:10e-6:90e-6:3"}, workers=1)
+    H, mu = np.array([10e-6, 30e-6, 90e-6]), np.array([5e4, 2e5])
+    eps = EPS0 * r.points[0].point.scene.elastomer.relative_permittivity
+    closed = math.sqrt(0.75) * 4 ** (-1 / 6) * H[None, :] * np.sqrt(mu[:, None] / eps)
+    xv, yv, Z = grid(r, "device.layer_thickness_m", "elastomer.shear_modulus_Pa", "emi.voltage_V")
+    np.testing.assert_allclose(xv, H, rtol=1e-12)
+    np.testing.assert_allclose(Z, closed, rtol=1e-6)
+    fig = plot_map(r, "device.layer_thickness_m", "elastomer.shear_modulus_Pa", "emi.voltage_V", levels=3)
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(Z.shape), closed, rtol=1e-6)
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "linear"
+    plt.close(fig)
+    fig = plot_scalar(r, "device.layer_thickness_m", "emi.voltage_V")
+    lines = fig.axes[0].get_lines()
+    assert len(lines) == 2 and fig.axes[0].get_xscale() == "log"
+    for line in lines:  # one line per shear modulus, V proportional to H along it
+        x, y = line.get_data()
+        np.testing.assert_allclose(y / x, y[0] / x[0], rtol=1e-9)
+    plt.close(fig)
