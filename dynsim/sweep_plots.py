@@ -44,7 +44,8 @@ def _ax(ax: Any, **subplots):
 
 def plot_scalar(result: SweepResult, x: str, y: str | np.ndarray, ax: Any = None, logx: bool | None = None,
                 logy: bool = False, label: str | None = None, **style):
-    """A scalar of the points against axis ``x``, one line per combination of the other axes.
+    """A scalar of the points against axis ``x``: one line per combination of the other axes (one line for
+    a zipped sweep, whose axes move together).
 
     Parameters
     ----------
@@ -69,7 +70,7 @@ def plot_scalar(result: SweepResult, x: str, y: str | np.ndarray, ax: Any = None
     """
     fig, ax = _ax(ax, figsize=(6, 4), constrained_layout=True)
     xs, ys = result.column(x), _values(result, y)
-    others = [a.key for a in result.axes if a.key != x]
+    others = [] if result.zip else [a.key for a in result.axes if a.key != x]
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(result.points):
         groups.setdefault(tuple(p.point.values.get(k) for k in others), []).append(i)
