@@ -303,20 +303,22 @@ def _error(exc: BaseException) -> dict[str, Any]:
 
 
 def run_point(scene: Scene, source: dict | None = None, command: list[str] | None = None) -> dict[str, Any]:
-    """Run one point's analysis (:func:`dynsim.jobs.run_scene`) in a private temporary directory.
+    """Run one point's analysis: the job ``dynsim run`` runs (:data:`dynsim.jobs.JOBS`), its files and
+    ``summary.json`` written into a private temporary directory and sent back.
 
     Returns ``{"status": "ok", "summary": dict, "files": {name: bytes}}`` (the summary as read back from
     its ``summary.json``: plain JSON data, the same whichever process ran it), or ``{"status": "failed",
-    "error": {"type", "message"}}`` if the analysis raised."""
-    from .jobs import run_scene
+    "error": {"type", "message"}}`` if the analysis raised. The point's scene was validated when the sweep
+    was built (:func:`points`); the atomic write is the sweep's (only the final directory needs it)."""
+    from .jobs import JOBS, _finish
 
     with tempfile.TemporaryDirectory(prefix="dynsim-sweep-") as tmp:
-        out = Path(tmp) / "point"
+        work = Path(tmp)
         try:
-            run_scene(scene, out, source, command)
+            _finish(scene, work, JOBS[scene.analysis.kind](scene, work), source, command)
         except Exception as exc:  # recorded with the point, never fatal to the sweep
             return {"status": "failed", "error": _error(exc)}
-        files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+        files = {p.name: p.read_bytes() for p in sorted(work.iterdir())}
     return {"status": "ok", "summary": json.loads(files.pop("summary.json")), "files": files}
 
 
