@@ -88,6 +88,17 @@ def main() -> None:
 
     measure("dynsim.sweep, spawned pool (each worker imports and warms)", spawned, 2)
 
+    def bare_threads(out):  # the GIL question alone: the solver, no files
+        with cf.ThreadPoolExecutor(2) as ex:
+            list(ex.map(_run, [p.scene for p in pts]))
+
+    def bare_forked(out):
+        with local_pool(2, ("transient",)) as ex:
+            list(ex.map(_run, [p.scene for p in pts], chunksize=4))
+
+    measure("bare ThreadPoolExecutor.map of Simulation(scene).run()", bare_threads, 2)
+    measure("bare local_pool.map of Simulation(scene).run() (fork, warm)", bare_forked, 2)
+
     def cold(out):  # what a new user writes: a pool of fresh processes, no warming
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(2, mp_context=ctx) as ex:

@@ -531,7 +531,9 @@ class _Store:
     def write(self, p: Point, outcome: dict) -> PointResult:
         d = self.points / p.hash
         info = {"point": p.index, "values": p.values, "seed": p.seed, "hash": p.hash}
-        with report.OutputDir(d, "--out") as work:
+        # SIGINT and SIGTERM wait the few ms of the write: an interrupt between the hidden work directory's
+        # creation and the ``with`` would leave it behind (measured once in ~60 interrupted points)
+        with report._signals_deferred(), report.OutputDir(d, "--out") as work:
             if outcome["status"] == "ok":
                 for name, data in outcome["files"].items():
                     (work / name).write_bytes(data)
