@@ -105,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", required=True, dest="axes", metavar="KEY=VALUES",
                     help="an axis: a dotted scene key (drive.frequency_Hz) or seed, and its values: a list 1,2,5, "
                          "lin:START:STOP:COUNT or log:START:STOP:COUNT; repeat for more axes")
-    sw.add_argument("--out", "-o", required=True, type=_output_path,
+    sw.add_argument("--out", "-o", required=True, type=_output_path, metavar="DIR",
                     help="the sweep's directory: new, empty, or an earlier sweep's (its points are reused)")
     sw.add_argument("--zip", action="store_true", help="zip the axes (equal lengths) instead of their product")
     sw.add_argument("--executor", choices=("local", "dask"), default="local",

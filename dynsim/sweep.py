@@ -623,13 +623,17 @@ def sweep(scene: Scene, grid: Mapping[str, Any] | Sequence[Mapping[str, Any]], e
     ArgumentError
         A malformed range, zipped axes of unequal lengths, an unusable ``out``.
     """
+    if executor is not None and workers is not None:
+        raise ArgumentError("workers", workers, "None when an executor is given (it has its own workers)")
     axes, pts = points(scene, grid, zip=zip, plots=plots)
     store = _Store(out) if out is not None else None
     done: dict[str, PointResult] = {}
     todo: list[Point] = []
+    queued: set[str] = set()
     for p in pts:
-        if p.hash in done or any(q.hash == p.hash for q in todo):
+        if p.hash in done or p.hash in queued:
             continue
+        queued.add(p.hash)
         rec = store.load(p) if store else None
         if rec is not None and (rec.status == "ok" or not retry_failed):
             done[p.hash] = rec

@@ -170,6 +170,9 @@ def test_interrupted_sweep_resumes_running_only_the_missing_points(tmp_path):
     assert {h: (out / "points" / h / "summary.json").stat().st_mtime_ns for h in stored} == mtimes
     r = sweep(builtin.load("seed_emi"), grid, out=out, workers=1)
     assert r.ran == 0 and all(p.reused and p.status == "ok" for p in r.points)
+    # two overrides that resolve to the same parameters are one point, run once
+    r = sweep(builtin.load("seed_emi"), [{"device.layers": 1}, {"device.layer_thickness_m": 50e-6}], workers=1)
+    assert r.ran == 1 and r.points[0].summary == r.points[1].summary
 
 
 def test_pool_interrupted_by_a_callback_keeps_finished_points(tmp_path):
