@@ -23,7 +23,6 @@ Workers run a point in a private temporary directory and send back its files; on
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import dataclasses
 import hashlib
@@ -31,7 +30,6 @@ import io
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import shutil
 import sys
@@ -40,7 +38,7 @@ import threading
 import tomllib
 import traceback
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
@@ -326,18 +324,23 @@ def run_point(scene: Scene, source: dict | None = None, command: list[str] | Non
 def _start_method() -> str:
     """``fork`` where it exists and only this thread runs (forked workers inherit the imported, warmed
     modules: no start-up cost), else ``spawn`` (each worker imports and warms once)."""
+    import multiprocessing
+
     methods = multiprocessing.get_all_start_methods()
     return "fork" if "fork" in methods and threading.active_count() == 1 else "spawn"
 
 
 def local_pool(workers: int | None = None, kinds: Iterable[str] = ("transient", "small_signal")
-               ) -> cf.ProcessPoolExecutor:
+               ) -> "concurrent.futures.ProcessPoolExecutor":
     """A process pool for sweeps on this machine: each worker imports dynsim and loads the compiled kernels
     of ``kinds`` once (:func:`warm`), then runs many points. ``workers``: default the number of CPUs.
 
     With the ``fork`` start method (Linux, this process single-threaded) this process warms itself first and
     the workers inherit it; otherwise (``spawn``) each worker pays the import and cache load once (about 1 s,
     docs/sweeps.md). The caller shuts it down (``with local_pool() as pool: ...``)."""
+    import concurrent.futures as cf
+    import multiprocessing
+
     kinds = tuple(kinds)
     method = _start_method()
     if method == "fork":
@@ -354,6 +357,8 @@ def _is_dask_client(executor: Any) -> bool:
 @contextmanager
 def _executor(executor: Any, workers: int | None, n: int, kinds: tuple[str, ...]) -> Iterator[Any]:
     """The executor to run ``n`` points on (None: in this process), shut down after if made here."""
+    import concurrent.futures as cf
+
     if executor is None:
         w = min(workers or os.cpu_count() or 1, n)
         if w <= 1:
@@ -382,6 +387,8 @@ def _outcomes(ex: Any, todo: list[Point], source: dict | None, command: list[str
         for p in todo:
             yield p, run_point(p.scene, source, command)
         return
+    import concurrent.futures as cf
+
     futures = {ex.submit(run_point, p.scene, source, command): p for p in todo}
     try:
         for fut in cf.as_completed(futures):
