@@ -493,13 +493,29 @@ class SweepResult:
         return pd.DataFrame(self.table())
 
 
+def _cell(v: Any) -> Any:
+    """A table cell: a list or table value (an axis of ``elastomer.branches``) as its JSON text."""
+    return json.dumps(report._jsonable(v), sort_keys=True) if isinstance(v, (list, tuple, dict)) else v
+
+
 def _csv_text(table: Mapping[str, list]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(table)
     for row in zip(*table.values()):
-        w.writerow("" if v is None else repr(v) if isinstance(v, float) else v for v in row)
+        w.writerow("" if v is None else repr(v) if isinstance(v, float) else _cell(v) for v in row)
     return buf.getvalue()
+
+
+def _arrow_column(values: list):
+    """A Parquet column: the values' own type, else (a column mixing numbers and texts) their texts."""
+    import pyarrow as pa
+
+    cells = [_cell(v) for v in values]
+    try:
+        return pa.array(cells)
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return pa.array([None if v is None else str(v) for v in cells], type=pa.string())
 
 
 class _Store:
@@ -567,7 +583,7 @@ class _Store:
         except ImportError:
             return
         with report.OutputFile(self.root / "sweep.parquet", "--out") as tmp:
-            pq.write_table(pa.table({k: pa.array(v) for k, v in table.items()}), tmp)
+            pq.write_table(pa.table({k: _arrow_column(v) for k, v in table.items()}), tmp)
 
 
 def _progress(enabled: bool | None, total: int, initial: int):

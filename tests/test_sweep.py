@@ -133,6 +133,9 @@ def test_cli_sweep_writes_table_and_points(tmp_path):
         assert s["sweep"]["seed"] == int(r["seed"])
         assert s["parameters"]["device"]["layer_thickness_m"] == float(r["device.layer_thickness_m"])
         assert float(r["emi.voltage_V"]) == s["emi"]["voltage_V"]
+    again = tmp_path / "again"  # a point's directory reproduces its run
+    assert main(["run", str(out / "points" / rows[-1]["hash"] / "summary.json"), "--out", str(again)]) == 0
+    assert json.loads((again / "summary.json").read_text())["emi"]["voltage_V"] == float(rows[-1]["emi.voltage_V"])
     v = np.array([float(r["emi.voltage_V"]) / float(r["device.layer_thickness_m"]) for r in rows])
     np.testing.assert_allclose(v, v[0], rtol=1e-9)
     pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow not installed: no Parquet table")
