@@ -289,3 +289,12 @@ def test_map_and_scalar_plots_put_each_point_where_it_belongs():
         x, y = line.get_data()
         np.testing.assert_allclose(y / x, y[0] / x[0], rtol=1e-9)
     plt.close(fig)
+
+
+def test_progress_bar_only_when_asked_or_on_a_terminal(capsys):
+    grid = {"device.layer_thickness_m": [10e-6, 20e-6, 30e-6]}
+    sweep(builtin.load("seed_emi"), grid, workers=1)  # stderr is not a terminal here: quiet
+    assert capsys.readouterr().err == ""
+    sweep(builtin.load("seed_emi"), grid, workers=1, progress=True)
+    err = capsys.readouterr().err
+    assert "3/3" in err and "point/s" in err
