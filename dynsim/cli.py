@@ -292,6 +292,11 @@ def _cmd_sweep(args) -> int:
     for p in failed:
         print(f"  point {p.point.index} ({p.point.hash}) failed: {p.error['type']}: {p.error['message']}",
               file=sys.stderr)
+    lost = [p for p in failed if p.error.get("transient")]
+    if lost:  # the executor failed them, not their analysis: nothing is recorded, a new run retries them
+        print(f"dynsim: {len(lost)} points could not be run (the executor failed); the same command runs them",
+              file=sys.stderr)
+        return 1
     return 0
 
 

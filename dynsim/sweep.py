@@ -395,7 +395,7 @@ def _outcomes(ex: Any, todo: list[Point], source: dict | None, command: list[str
             try:
                 outcome = fut.result()
             except Exception as exc:
-                outcome = {"status": "failed", "error": _error(exc), "transient": True}
+                outcome = {"status": "failed", "error": {**_error(exc), "transient": True}, "transient": True}
             yield futures[fut], outcome
     finally:
         for fut in futures:
@@ -430,7 +430,8 @@ def scalars(summary: Mapping[str, Any]) -> dict[str, float | int | bool]:
 @dataclass
 class PointResult:
     """What became of one point: ``status`` ``"ok"`` (``summary`` holds its summary), ``"failed"``
-    (``error``: type, message) or ``"pending"`` (not run: the sweep was interrupted); ``reused``: found in
+    (``error``: type, message; ``transient: True`` if the executor, not the analysis, failed: not stored,
+    it runs again next time) or ``"pending"`` (not run: the sweep was interrupted); ``reused``: found in
     the output directory from an earlier run; ``path``: its directory there."""
 
     point: Point

@@ -298,3 +298,32 @@ def test_progress_bar_only_when_asked_or_on_a_terminal(capsys):
     sweep(builtin.load("seed_emi"), grid, workers=1, progress=True)
     err = capsys.readouterr().err
     assert "3/3" in err and "point/s" in err
+
+
+class LosesOnePoint(cf.ThreadPoolExecutor):
+    """An executor whose second task is lost (as a dead worker or a lost Dask worker would lose it)."""
+
+    def __init__(self):
+        super().__init__(1)
+        self.calls = 0
+
+    def submit(self, fn, *args, **kwargs):
+        self.calls += 1
+        if self.calls == 2:
+            fut = cf.Future()
+            fut.set_exception(cf.process.BrokenProcessPool("a worker died"))
+            return fut
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_a_point_the_executor_loses_is_not_recorded_and_runs_next_time(tmp_path):
+    import concurrent.futures.process  # noqa: F401  (cf.process)
+
+    out, grid = tmp_path / "sw", {"device.layer_thickness_m": [10e-6, 20e-6, 30e-6]}
+    with LosesOnePoint() as ex:
+        r = sweep(builtin.load("seed_emi"), grid, ex, out=out)
+    lost = r.points[1]
+    assert lost.status == "failed" and lost.error["transient"] and lost.error["type"] == "BrokenProcessPool"
+    assert not (out / "points" / lost.point.hash).exists() and len(os.listdir(out / "points")) == 2
+    r = sweep(builtin.load("seed_emi"), grid, out=out, workers=1)
+    assert r.ran == 1 and [p.reused for p in r.points] == [True, False, True] and not r.failed
