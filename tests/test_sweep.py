@@ -110,6 +110,7 @@ def test_cli_bad_key_or_value_exits_2_and_writes_nothing(tmp_path, capsys):
     for args, named in ((["--set", "device.layer_thickness_m=1e-5,-2e-5"], "sweep point 1 (device.layer_thickness_m"),
                         (["--set", "device.layers=lin:1:3"], "--set device.layers"),
                         (["--set", "seed=1,2", "--set", "device.layers=1,2,3", "--zip"], "seed (2 values)"),
+                        (["--set", "seed=1", "--set", "seed=2"], "seed is already an axis"),
                         (["--set", "seed=1", "--executor", "dask"], "--scheduler"),
                         (["--set", "seed=1", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler")):
         assert main(["sweep", "seed_emi", *args, "--out", str(out)]) == 2
