@@ -58,7 +58,18 @@ def _git_commit() -> dict[str, Any] | None:
     return {"commit": head.stdout.strip(), "modified": bool(dirty.stdout.strip())}
 
 
+@functools.lru_cache(maxsize=1)
+def _versions() -> tuple:
+    return tuple(_collect_versions().items())
+
+
 def versions() -> dict[str, str | None]:
+    """Versions of dynsim, Python, the numerical packages and ngspice (None where absent), looked up once
+    per process (a sweep writes one summary per point)."""
+    return dict(_versions())
+
+
+def _collect_versions() -> dict[str, str | None]:
     """Versions of dynsim, Python, the numerical packages and ngspice (None where absent)."""
     from . import __version__
 
