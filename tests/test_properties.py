@@ -1,0 +1,237 @@
+"""Property-based tests (issue 13): random valid transient scenes drawn across the documented ranges.
+
+For every scene the run completes or raises a :class:`~dynsim.errors.DynsimError` (never another exception
+type); when it runs, its outputs are finite, the energy ledger closes, the result does not depend on the
+output grid, and the same scene twice gives identical results.
+
+The generator lives here and covers every scene key: ``FUZZ`` maps each key of each section to a strategy
+(or to a reason why a transient ignores it), and :func:`test_every_scene_key_is_fuzzed` fails when a section
+gains a key that the generator does not draw, so that a new key is fuzzed from the day it lands.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dynsim import materials
+from dynsim.errors import DynsimError
+from dynsim.kinematics import MODES, gent_lock_stretch
+from dynsim.result import OUTPUTS
+from dynsim.scene import SECTIONS, Branch, Scene
+from dynsim.simulation import Simulation
+
+from test_stress import wall_clock_guard
+
+
+def log_uniform(lo: float, hi: float):
+    return st.floats(math.log10(lo), math.log10(hi)).map(lambda x: float(10.0**x))
+
+
+def maybe(strategy, none_weight: int = 1):
+    return st.one_of(*([st.none()] * none_weight), strategy)
+
+
+# A value drawn for a key, or a string saying why transients ignore it (the key keeps its default).
+IGNORED = "ignored by a transient"
+FUZZ: dict[str, dict] = {
+    "device": {
+        "mode": st.sampled_from(["equibiaxial", "pure_shear"]),
+        "layers": st.integers(1, 20),
+        "layer_thickness_m": log_uniform(10e-6, 2e-3),
+        "length_m": log_uniform(2e-3, 0.05),
+        "width_m": log_uniform(2e-3, 0.05),
+    },
+    "elastomer": {
+        "preset": maybe(st.sampled_from(sorted(materials.ELASTOMERS)), 3),
+        "shear_modulus_Pa": log_uniform(1e4, 1e6),
+        "lock_Jm": st.one_of(st.just(math.inf), log_uniform(5.0, 200.0)),
+        "relative_permittivity": st.floats(1.0, 10.0),
+        "density_kg_per_m3": st.floats(500.0, 3000.0),
+        "branches": st.lists(st.fixed_dictionaries({}), max_size=2),  # filled from FUZZ_BRANCH
+    },
+    "electrodes": {
+        "preset": maybe(st.sampled_from(sorted(materials.ELECTRODES)), 3),
+        "law": st.sampled_from(["constant", "percolation"]),
+        "sheet_resistance_ohm_per_sq": st.one_of(st.just(0.0), log_uniform(1.0, 1e7)),
+        "density_ratio": st.floats(1.3, 10.0),
+        "exponent": st.floats(1.0, 3.0),
+        "memory": st.booleans(),
+        "thickness_m": st.one_of(st.just(0.0), log_uniform(1e-7, 1e-5)),
+        "shear_modulus_Pa": st.one_of(st.just(0.0), log_uniform(1e5, 1e7)),
+        "capacitance_factor": st.floats(0.3, 1.0),
+    },
+    "drive": {
+        "waveform": st.sampled_from(["dc", "step", "ramp", "sine", "square", "pwl", "staircase", "function"]),
+        "amplitude_V": st.floats(-1500.0, 1500.0),
+        "bias_V": st.floats(-500.0, 500.0),
+        "frequency_Hz": log_uniform(10.0, 1e4),
+        "start_s": st.floats(0.0, 1e-3),
+        "rise_s": log_uniform(1e-6, 1e-3),
+        "duty": st.floats(0.1, 0.9),
+        "times_s": st.just(None),  # pwl: drawn with voltages_V below
+        "voltages_V": st.just(None),
+        "step_V": st.floats(-300.0, 300.0),
+        "step_duration_s": log_uniform(1e-4, 2e-3),
+        "steps": st.integers(1, 5),
+        "function": st.just("stress_cases:smooth_pulse_V"),
+        "series_resistance_ohm": st.one_of(st.just(0.0), log_uniform(1.0, 1e6)),
+        "current_limit_A": maybe(log_uniform(1e-5, 1e-1), 3),
+    },
+    "load": {
+        "kind": st.sampled_from(["force", "force", "clamp", "prescribed"]),
+        "dead_load_N": st.floats(0.0, 0.05),
+        "true_stress_Pa": st.floats(0.0, 5e3),
+        "prestretch": maybe(st.floats(1.0, 2.0), 2),
+        "spring_N_per_m": st.one_of(st.just(0.0), log_uniform(1.0, 1e3)),
+        "spring_rest_stretch": maybe(st.floats(1.0, 1.5), 3),
+        "mass_kg": st.one_of(st.just(0.0), log_uniform(1e-6, 1e-3)),
+        "stretch": st.floats(1.0, 1.8),
+        "times_s": st.just(None),  # prescribed: drawn with stretches below
+        "stretches": st.just(None),
+    },
+    "membrane": {
+        "inertia": st.booleans(),
+        "kappa": st.floats(3.0, 12.0),
+        "damping_Pa_s": st.one_of(st.just(0.0), log_uniform(0.1, 100.0)),
+    },
+    "analysis": {
+        "kind": st.just("transient"),
+        "voltage_max_V": IGNORED, "points": IGNORED,
+        "t_end_s": log_uniform(1e-4, 1e-2),
+        "segments": st.integers(1, 16),
+        "rtol": log_uniform(1e-7, 1e-4),
+        "output_points": st.integers(2, 300),
+        "electrode_model": st.sampled_from(["ladder", "lumped"]),
+        "ledger": st.just(True),  # the ledger is what the properties check
+        "linear_solver": st.sampled_from(["auto", "dense", "band"]),
+        "max_order": st.integers(1, 5),
+        "max_step_s": st.just(0.0),
+        "atol_stretch": maybe(log_uniform(1e-9, 1e-5), 3),
+        "atol_voltage_V": maybe(log_uniform(1e-6, 1e-2), 3),
+        "atol_current_A": maybe(log_uniform(1e-12, 1e-6), 3),
+        "f_start_Hz": IGNORED, "f_stop_Hz": IGNORED, "frequency_points": IGNORED,
+        "large_signal_points": IGNORED, "transfer_functions": IGNORED, "exact_line": IGNORED,
+        "periodic_tol": IGNORED, "max_periods": IGNORED, "samples_per_period": IGNORED,
+        "harmonics": IGNORED, "pss_extrapolation": IGNORED,
+    },
+    "events": {
+        "pull_in": st.sampled_from(["stop", "flag", "off"]),
+        "gent_lock": st.sampled_from(["stop", "flag"]),
+        "percolation_loss": st.sampled_from(["stop", "flag"]),
+    },
+    "outputs": {
+        "quantities": st.lists(st.sampled_from(sorted(OUTPUTS)), max_size=4, unique=True),
+        "plots": st.just(False),
+    },
+}
+FUZZ_BRANCH = {
+    "shear_modulus_Pa": log_uniform(1e3, 1e5),
+    "relaxation_time_s": log_uniform(1e-4, 10.0),
+    "lock_Jm": st.one_of(st.just(math.inf), log_uniform(20.0, 200.0)),
+}
+
+
+def test_every_scene_key_is_fuzzed():
+    """A new scene key must get a strategy (or a reason) here."""
+    for name, cls in SECTIONS.items():
+        keys = {f.name for f in dataclasses.fields(cls)}
+        assert name in FUZZ, f"section [{name}] is not fuzzed"
+        assert keys == set(FUZZ[name]), f"[{name}]: not fuzzed {keys - set(FUZZ[name])}, stale {set(FUZZ[name]) - keys}"
+    assert {f.name for f in dataclasses.fields(Branch)} == set(FUZZ_BRANCH)
+
+
+@st.composite
+def transient_scenes(draw) -> dict:
+    """Plain scene data: every fuzzed key drawn, then the few couplings that validity needs made consistent
+    (a scene that is still invalid is rejected by the validator: that is part of the property)."""
+    data: dict = {}
+    for section, keys in FUZZ.items():
+        values = {}
+        for key, strategy in keys.items():
+            if isinstance(strategy, str):
+                continue
+            v = draw(strategy)
+            if v is not None:
+                values[key] = v
+        data[section] = values
+    el, ed, dr, ld, an = data["elastomer"], data["electrodes"], data["drive"], data["load"], data["analysis"]
+    el["branches"] = [{k: draw(s) for k, s in FUZZ_BRANCH.items()} for _ in el["branches"]]
+    if ed.get("shear_modulus_Pa", 0.0) > 0.0 and ed.get("thickness_m", 0.0) == 0.0:
+        ed["thickness_m"] = 1e-6
+    t_end = an["t_end_s"]
+    if dr["waveform"] == "pwl":
+        n = draw(st.integers(2, 5))
+        dr["times_s"] = sorted(draw(st.lists(st.floats(0.0, t_end), min_size=n, max_size=n, unique=True)))
+        dr["voltages_V"] = draw(st.lists(st.floats(-1000.0, 1000.0), min_size=n, max_size=n))
+    else:
+        dr.pop("times_s", None), dr.pop("voltages_V", None)
+    if ld["kind"] == "prescribed":
+        n = draw(st.integers(2, 4))
+        ld["times_s"] = sorted(draw(st.lists(st.floats(0.0, t_end), min_size=n, max_size=n, unique=True)))
+        ld["stretches"] = draw(st.lists(st.floats(1.0, 1.5), min_size=n, max_size=n))
+    else:
+        ld.pop("times_s", None), ld.pop("stretches", None)
+    if ld.get("prestretch") is not None:
+        ld.pop("dead_load_N", None)
+    if an["electrode_model"] == "lumped":
+        an["segments"] = 1
+    if ed.get("sheet_resistance_ohm_per_sq", 1.0) == 0.0:
+        an["segments"] = 1
+        if dr.get("series_resistance_ohm", 0.0) == 0.0:
+            dr["series_resistance_ohm"] = 10.0
+    # keep the film well inside its lock so that most draws run (the lock event is the stress suite's)
+    mode = MODES[data["device"]["mode"]]
+    lock = gent_lock_stretch(el.get("lock_Jm", math.inf), mode)
+    for key in ("prestretch", "spring_rest_stretch", "stretch"):
+        if ld.get(key) is not None and not ld[key] < 0.8 * lock:
+            ld.pop(key)
+    if ld.get("stretches"):
+        ld["stretches"] = [min(s, 1.0 + 0.5 * (lock - 1.0)) for s in ld["stretches"]]
+    return data
+
+
+PROPERTY_SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, database=None,
+                             suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+def _run(scene: Scene, output_times=None):
+    with wall_clock_guard(120.0):
+        sim = Simulation(scene)
+        r = sim.run(output_times=output_times)
+        outs = {n: r[n] for n in ("stretch", "current_A", "charge_C", "terminal_voltage_V")}
+        return r, outs, r.ledger()
+
+
+@PROPERTY_SETTINGS
+@given(transient_scenes())
+def test_random_valid_scenes_run_or_raise_a_dynsim_error(data):
+    try:
+        scene = Scene.from_dict(data)
+        r, outs, ledger = _run(scene)
+    except DynsimError:
+        return  # a clear, typed refusal or solver failure is an allowed outcome; anything else fails the test
+    for n, v in outs.items():
+        assert np.all(np.isfinite(v)), n
+    assert np.all(np.isfinite(list(ledger.values())))
+    rtol = scene.analysis.rtol
+    assert ledger["relative_residual"] < max(100.0 * rtol, 1e-6), ledger
+
+    # independent of the output grid: the same end state on a grid of different times
+    t_end = r.t[-1]
+    other = np.linspace(0.0, t_end, 7)
+    r2, outs2, _ = _run(scene.replace(analysis={"t_end_s": float(t_end)}), output_times=other)
+    for n in outs:
+        scale = max(float(np.ptp(outs[n])), float(np.max(np.abs(outs[n]))) * 1e-6, 1e-300)
+        assert abs(outs2[n][-1] - outs[n][-1]) <= 1e-6 * scale + 10 * rtol * abs(outs[n][-1]), n
+
+    # reproducible: the same scene twice, bit for bit
+    r3, outs3, ledger3 = _run(scene)
+    for n in outs:
+        assert np.array_equal(outs[n], outs3[n]), n
+    assert ledger3 == ledger
