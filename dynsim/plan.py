@@ -57,7 +57,15 @@ class Plan:
         a = scene.analysis
         rtol = a.rtol
         mech = system.mech
-        V_peak = max(system.waveform.peak_abs_V(a.t_end_s), 1.0)
+        V_peak = system.waveform.peak_abs_V(a.t_end_s)
+        if not math.isfinite(V_peak):  # every tolerance below scales with it
+            from .errors import SceneError
+
+            d = scene.drive
+            key, value = ("drive.function", d.function) if d.waveform == "function" else ("drive.waveform", d.waveform)
+            raise SceneError(key, value, f"a drive whose voltage is finite: |v_s| = {V_peak} V within "
+                                         f"analysis.t_end_s = {a.t_end_s:g} s")
+        V_peak = max(V_peak, 1.0)
         atol_lam = a.atol_stretch or rtol * 0.1 * self.stretch_swing
         C_tot = system.C0 * system.N
         R_sq0, _ = system.sheet(system.lam0, system.lam0)
@@ -78,7 +86,15 @@ class Plan:
         # current target, so IDA's rtol is lowered until it no longer does. The stretch-like states are
         # offsets from rest (|y| small), so their atol keeps governing them; the ledger is governed by its
         # atol at the user's rtol.
-        rtol_ida = min(rtol, max(atol_v / V_peak, _RTOL_FLOOR, 1e-3 * rtol))
+        # Without the ledger IDA's rtol stops at 1e-3 rtol: below a feed drop of 1e-3 the terminal current is
+        # the rate of the total charge, which does not need the link current resolved. The ledger's source
+        # power v_s i0 does use the link current (v_s - v_1) / (R_s + r_1): stopped there, the charges' weight
+        # (1e-3 rtol |u|) allowed a link-current error of 1e-3 rtol V / R_feed, up to 230 x the current
+        # target, and the ledger closed only to 70 x rtol (vhb_sine at 10 ohm, 1 ohm/sq: 7e-5 at rtol 1e-6;
+        # 2e-2 at rtol 1e-4 with the feed at 0 ohm). With the ledger IDA's rtol goes down to the current
+        # target, bounded by double precision.
+        floor = _RTOL_FLOOR if self.ledger else max(_RTOL_FLOOR, 1e-3 * rtol)
+        rtol_ida = min(rtol, max(atol_v / V_peak, floor))
         atol = np.empty(system.n)
         atol[system.iL] = atol_lam
         if system.iW is not None:

@@ -142,7 +142,16 @@ class Analysis:
     t_end_s: float = param(0.01, unit="s", lo=0.0, lo_open=True, doc="transient: end time")
     segments: int = param(16, lo=1, hi=100000, doc="transient: electrode segments N")
     rtol: float = param(1e-6, lo=1e-14, hi=1e-2, doc="transient: relative tolerance")
-    output_points: int = param(1000, lo=2, hi=10**7, doc="transient: samples written (resampled from the steps)")
+    output_points: int = param(1000, lo=2, hi=10**7, doc="transient: most rows written (IDA's steps thinned to "
+                                                          "this, or the uniform samples)")
+    output_grid: str = param("steps", choices=("steps", "uniform"),
+                             doc="transient rows: IDA's accepted steps, thinned uniformly in step index (they "
+                                 "resolve edges and ringing), or output_points uniform samples over t_end_s "
+                                 "interpolated by IDA; the start, edges, events and the stop are rows in both")
+    memory_limit_bytes: float = param(2.0 * 2**30, unit="B", lo=1e6, hi=1e15,
+                                      doc="refuse a run whose estimated memory exceeds this (transient: IDA's "
+                                          "n x n Jacobian buffer, the rows, the breakpoints; quasistatic: the "
+                                          "curve points and curve.csv)")
     electrode_model: str = param("ladder", choices=("ladder", "lumped"),
                                  doc="ladder: N midpoint segments; lumped: one segment with R/3 (needs segments = 1)")
     ledger: bool = param(True, doc="transient: integrate the energy ledger (MODEL.md section 9)")

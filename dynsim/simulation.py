@@ -36,18 +36,21 @@ class Simulation:
             t_end: float | None = None) -> TransientResult:
         """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
 
-        ``output_times`` [s] (default: ``analysis.output_points`` uniform samples) are where IDA returns the
-        solution, interpolated by IDA itself. ``y0`` starts from a given state (default: rest) and ``t_end``
-        [s] overrides ``analysis.t_end_s``."""
+        The rows are, by default (``analysis.output_grid = "steps"``), IDA's accepted steps thinned to at most
+        ``analysis.output_points``; with ``"uniform"``, ``analysis.output_points`` uniform samples. Explicit
+        ``output_times`` [s] are where IDA returns the solution, interpolated by IDA itself. The start, every
+        breakpoint, every event and the stop are rows in all three. ``y0`` starts from a given state (default:
+        rest) and ``t_end`` [s] overrides ``analysis.t_end_s``."""
         a = self.scene.analysis
         t_end = a.t_end_s if t_end is None else t_end
-        if output_times is None:
+        if output_times is None and a.output_grid == "uniform":
             output_times = np.linspace(0.0, t_end, a.output_points)
         sol = integrate(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
                         first_step=self.plan.first_step, voltage_of=self._terminal_voltage,
-                        output_times=output_times, y0=y0)
+                        output_times=output_times, y0=y0, max_outputs=a.output_points,
+                        memory_limit_bytes=a.memory_limit_bytes)
         return TransientResult(self.system, sol, self.plan)
 
 

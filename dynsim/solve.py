@@ -1,20 +1,31 @@
-"""The one wrapper over ``sksundae.ida.IDA``: tolerances, storage, restarts, events and the failure policy.
+"""The one wrapper over ``sksundae.ida.IDA``: tolerances, storage, restarts, outputs, events, memory and the
+failure policy.
 
 - The integration restarts at every drive (and prescribed-stretch) breakpoint: IDA's error control assumes a
-  smooth residual inside each segment.
-- The solution is returned at the output times, interpolated by IDA itself (its interpolant has the order
-  of its steps; a cubic Hermite through the steps was 10x less accurate in the current, and storing the
-  steps for a quintic Hermite of ours was slower through scikit-sundae). When the electrode
-  remembers its maximum stretch, the integration steps one internal step at a time in Python so that the
-  memory is updated after each accepted step (and the steps are counted); otherwise IDA's own loop runs.
+  smooth residual inside each integration interval. Every interval edge is an output row.
+- Outputs, by default, are IDA's own accepted steps (its y and y' there), thinned uniformly in step index to
+  at most ``max_outputs`` rows: IDA's steps are dense where the solution changes fast, so the rows resolve
+  ringing, edges and a run that stops early. The start, every edge, every event and the stop are always
+  rows. Given ``output_times``, the solution is returned there instead, interpolated by IDA itself (its
+  interpolant has the order of its steps; a cubic Hermite through the steps was 10x less accurate in the
+  current). An output time within rounding of an interval edge is the edge row (IDA refuses an output
+  that close to its start: IDA_TOO_CLOSE).
+- The step grid, and an electrode that remembers its maximum stretch, step one internal step at a time in
+  Python (the memory is updated after each accepted step; the steps are counted); otherwise IDA's own loop
+  runs in C.
 - Tolerances come from accuracy targets on named outputs (``Tolerances``), per state.
-- A failed step raises :class:`~dynsim.errors.SolverError` with the time, the state and a hint; nothing
-  is returned truncated. Physical events (Gent lock, loss of percolation, pull-in) stop or are flagged as
-  the scene says and are reported with time, stretch and voltage.
+- Before anything is allocated, the run's memory is estimated (scikit-sundae's n x n Jacobian buffer, the
+  stored rows, the breakpoints) and a run above ``memory_limit_bytes`` is refused with a SceneError naming
+  the key that drives it.
+- A failed step raises :class:`~dynsim.errors.SolverError` with the time, the state and a hint for every
+  IDA return flag; a non-finite drive voltage is named as the cause. Nothing is returned truncated.
+  Physical events (Gent lock, loss of percolation, pull-in) stop or are flagged as the scene says, are
+  reported once per crossing with time, stretch and voltage, and are checked on the start state too.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -22,8 +33,24 @@ import numpy as np
 from sksundae.ida import IDA
 
 from . import kernel
-from .errors import SolverError
-from .system import DeaSystem
+from .errors import SceneError, SolverError
+from .system import LEDGER, DeaSystem
+
+#: Default of ``analysis.memory_limit_bytes``: 2 GiB.
+DEFAULT_MEMORY_LIMIT_BYTES = 2.0 * 2**30
+#: More restart edges than this is more than any run can take: each restarts IDA at order 1 and is a row
+#: (measured 2-3 ms per interval of a square wave: 1e5 edges are minutes).
+MAX_BREAKPOINTS = 10**5
+#: Two times closer than this, relative to max(|t|, t_end), are the same time: IDA's root finding does not
+#: resolve them (its tolerance is ~100 ulp), and it refuses an output within ~4 ulp of its start.
+SAME_TIME = 1e3 * np.finfo(float).eps
+# Bytes per stored row and state: y and y' (2 x 8) held while integrating and once more when the
+# intervals are joined; per row and segment: the output evaluation's per-segment arrays (charge, voltage,
+# their product). Per breakpoint: a Python float in the breakpoint set, its sorted list and the edge list
+# (measured: 83 bytes).
+_BYTES_PER_ROW_STATE = 32
+_BYTES_PER_ROW_SEGMENT = 24
+_BYTES_PER_BREAKPOINT = 100
 
 
 @dataclass
@@ -51,12 +78,12 @@ class Event:
 
 @dataclass
 class Solution:
-    """Raw solution at the accepted steps plus solver statistics."""
+    """The solution at the output rows (IDA's steps or the requested times) plus solver statistics."""
 
     t: np.ndarray
     y: np.ndarray
     yp: np.ndarray
-    lam_max: np.ndarray  # remembered maximum stretch at each step
+    lam_max: np.ndarray  # remembered maximum stretch at each row
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
     stopped_early: bool = False
@@ -68,38 +95,310 @@ _EVENT_TEXT = {
     "pull_in": "pull-in: past the electromechanical instability with no relaxed equilibrium to hold it",
 }
 
-_HINTS = {
-    -1: "too much work: raise max_num_steps or check for a runaway (snap-through, lock)",
-    -2: "tolerances too tight for double precision: loosen rtol or the absolute targets",
-    -3: "repeated error-test failures: a discontinuity inside a segment, or the film ran away",
-    -4: "repeated Newton failures: tolerances too tight for the problem's conditioning (loosen rtol or the "
-        "atol targets), or the state left its physical domain",
+# Every IDA return flag (SUNDIALS 7.9 as shipped in scikit-sundae 1.2: include/ida/ida.h, names checked
+# with the library's IDAGetReturnFlagName; -60 is the library's "tout too close to t0" of IDASolve, which
+# scikit-sundae's message table lacks) -> (name, meaning, hint).
+_CONV_HINT = ("tolerances too tight for the problem's conditioning (loosen rtol or the atol targets), or the "
+              "state left its physical domain (check the events)")
+IDA_FLAGS: dict[int, tuple[str, str, str]] = {
+    -1: ("IDA_TOO_MUCH_WORK", "the maximum number of steps was taken before the next output",
+         "too much work: a runaway (snap-through, lock), a drive much faster than the run (many periods), "
+         "or analysis.max_step_s too small"),
+    -2: ("IDA_TOO_MUCH_ACC", "the requested accuracy is below double precision",
+         "loosen rtol or the absolute targets"),
+    -3: ("IDA_ERR_FAIL", "the error test failed repeatedly or the step reached its minimum",
+         "a discontinuity inside an integration interval, or the film ran away"),
+    -4: ("IDA_CONV_FAIL", "Newton's iteration failed repeatedly or the step reached its minimum", _CONV_HINT),
+    -5: ("IDA_LINIT_FAIL", "the linear solver's initialisation failed", "out of memory? lower analysis.segments"),
+    -6: ("IDA_LSETUP_FAIL", "the Newton matrix could not be factored",
+         "a singular Newton matrix: the state left its physical domain"),
+    -7: ("IDA_LSOLVE_FAIL", "the linear solve failed unrecoverably", "the state left its physical domain"),
+    -8: ("IDA_RES_FAIL", "the residual failed unrecoverably", "a non-finite residual: check the drive and the start"),
+    -9: ("IDA_REP_RES_ERR", "repeated recoverable residual errors", "check the drive and the start state"),
+    -10: ("IDA_RTFUNC_FAIL", "an event function failed", "the state left the events' domain"),
+    -11: ("IDA_CONSTR_FAIL", "the inequality constraints could not be met", "the state left its physical domain"),
+    -12: ("IDA_FIRST_RES_FAIL", "the residual failed at its first call", "check the start state and the drive at t = 0"),
+    -13: ("IDA_LINESEARCH_FAIL", "the line search of the initial condition failed", "check the start state"),
+    -14: ("IDA_NO_RECOVERY", "a recoverable residual or linear-solver error could not be recovered",
+          "the state left its physical domain"),
+    -15: ("IDA_NLS_INIT_FAIL", "the nonlinear solver's initialisation failed", "out of memory?"),
+    -16: ("IDA_NLS_SETUP_FAIL", "the nonlinear solver's setup failed", _CONV_HINT),
+    -17: ("IDA_NLS_FAIL", "the nonlinear solver failed", _CONV_HINT),
+    -20: ("IDA_MEM_NULL", "IDA's memory is missing", "an internal error of dynsim: please report it"),
+    -21: ("IDA_MEM_FAIL", "a memory allocation failed", "lower analysis.segments or analysis.output_points"),
+    -22: ("IDA_ILL_INPUT", "an input to IDA is illegal",
+          "an internal error of dynsim (an output time behind the solver, a non-positive tolerance): please report it"),
+    -23: ("IDA_NO_MALLOC", "IDA was not initialised", "an internal error of dynsim: please report it"),
+    -24: ("IDA_BAD_EWT", "an error weight is not positive", "a state became non-finite: check the drive and the start"),
+    -25: ("IDA_BAD_K", "a derivative order out of range", "an internal error of dynsim: please report it"),
+    -26: ("IDA_BAD_T", "an output time outside the last step", "an internal error of dynsim: please report it"),
+    -27: ("IDA_BAD_DKY", "the output vector is missing", "an internal error of dynsim: please report it"),
+    -28: ("IDA_VECTOROP_ERR", "a vector operation failed", "out of memory?"),
+    -29: ("IDA_CONTEXT_ERR", "the SUNDIALS context failed", "an internal error of dynsim: please report it"),
+    -60: ("IDA_TOO_CLOSE", "an output time within rounding of the start",
+          "an internal error of dynsim (output times are kept clear of interval edges): please report it"),
+    -99: ("IDA_UNRECOGNIZED_ERROR", "an unrecognised error inside IDA", "see the SUNDIALS message above"),
 }
 
 
+class _IdaFailure(Exception):
+    """An IDA flag that scikit-sundae could not report (it raises ``KeyError(flag)`` for a flag missing from
+    its message table, ``RuntimeError`` from its set-up calls)."""
+
+    def __init__(self, flag: int | None, message: str, t: float | None = None, y: np.ndarray | None = None):
+        super().__init__(message)
+        self.flag, self.t, self.y = flag, t, y
+
+    @classmethod
+    def of(cls, res) -> "_IdaFailure":
+        """From a failed scikit-sundae result (its time and state are the last ones IDA reached)."""
+        t = np.atleast_1d(res.t)[-1]
+        y = res.y if np.ndim(res.y) == 1 else res.y[-1]
+        return cls(int(res.status), res.message, float(t), np.array(y, float))
+
+
+def _ida(call, *args, **kwargs):
+    """Call a scikit-sundae IDA method; its KeyError or RuntimeError becomes :class:`_IdaFailure`."""
+    try:
+        return call(*args, **kwargs)
+    except KeyError as exc:
+        flag = exc.args[0] if exc.args and isinstance(exc.args[0], (int, np.integer)) else None
+        if flag is None:
+            raise  # not scikit-sundae's flag look-up: a user function's own KeyError
+        raise _IdaFailure(int(flag), IDA_FLAGS.get(int(flag), ("", "unknown flag", ""))[1]) from None
+    except RuntimeError as exc:
+        if not str(exc).startswith("IDA"):
+            raise
+        raise _IdaFailure(None, str(exc)) from None
+
+
+# -- memory ---------------------------------------------------------------------------------------------
+def breakpoint_count(system: DeaSystem, t_end: float) -> tuple[int, str, object]:
+    """An upper bound of the number of restart edges in (0, t_end), computed without listing them, the scene
+    key that sets it and that key's value. It counts what :meth:`DeaSystem.breakpoints` lists
+    (tests/test_solve.py checks the two against each other for every waveform)."""
+    d, load = system.scene.drive, system.scene.load
+    counts = {("drive.start_s", d.start_s): 0, ("drive.frequency_Hz", d.frequency_Hz): 0,
+              ("drive.steps", d.steps): 0, ("drive.times_s", len(d.times_s)): 0, ("load.times_s", len(load.times_s)): 0}
+    if d.waveform in ("step", "ramp"):
+        counts[("drive.start_s", d.start_s)] = 2
+    elif d.waveform == "square" and t_end > d.start_s:
+        counts[("drive.frequency_Hz", d.frequency_Hz)] = 4 * math.ceil((t_end - d.start_s) * d.frequency_Hz)
+    elif d.waveform == "staircase":
+        counts[("drive.steps", d.steps)] = 2 * d.steps
+    elif d.waveform == "pwl":
+        counts[("drive.times_s", len(d.times_s))] = len(d.times_s)
+    if system.prescribed and load.kind == "prescribed":
+        counts[("load.times_s", len(load.times_s))] = len(load.times_s)
+    key, value = max(counts, key=counts.get)
+    return sum(counts.values()), key, value
+
+
+def memory_estimate(system: DeaSystem, storage: str, rows: int, breakpoints: int) -> dict[str, float]:
+    """Bytes a run holds at its peak, by item.
+
+    scikit-sundae hands ``jacfn`` a dense n x n array on every path, band included (measured: the whole array
+    is resident after the first Jacobian, 1.0 x 8 n**2 bytes on the band path; the dense path adds its
+    SUNDenseMatrix, 2.0 x 8 n**2); the stored rows (see ``_BYTES_PER_ROW_*``); the breakpoints."""
+    n, N = system.n, system.N
+    return {"jacobian": 8.0 * n * n * (2 if storage == "dense" else 1),
+            "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW_SEGMENT * N),
+            "breakpoints": float(_BYTES_PER_BREAKPOINT * breakpoints)}
+
+
+def check_memory(system: DeaSystem, storage: str, rows: int, breakpoints: int, limit_bytes: float,
+                 keys: dict[str, tuple[str, object]]) -> dict[str, float]:
+    """Refuse (SceneError) a run whose estimated memory exceeds ``limit_bytes``, naming the key (``keys``:
+    item -> (key, value)) of the largest item; return the estimate."""
+    est = memory_estimate(system, storage, rows, breakpoints)
+    total = sum(est.values())
+    if total > limit_bytes:
+        item = max(est, key=est.get)
+        if item == "outputs" and breakpoints > rows / 2:  # the rows are mostly edges
+            item = "breakpoints"
+        key, value = {"jacobian": ("analysis.segments", system.N), **keys}[item]
+        parts = ", ".join(f"{k} {v / 2**30:.3g} GiB" for k, v in est.items())
+        raise SceneError(key, value, f"a size whose estimated memory fits analysis.memory_limit_bytes = "
+                                     f"{limit_bytes:.4g} (estimated {total / 2**30:.3g} GiB: {parts}; {rows} rows of "
+                                     f"{system.n} states, {breakpoints} restart edges); make it smaller or raise "
+                                     f"analysis.memory_limit_bytes")
+    return est
+
+
+# -- the Newton matrix ------------------------------------------------------------------------------------
 def _jacfn_factory(system: DeaSystem, storage: str):
     """IDA's Jacobian callback (compiled assembly of ``cj M - df/dy``) and the band half-width (or None).
     Band storage keeps the tridiagonal line and the mechanical block and drops the off-band entries (the
-    Maxwell row and the stretch column): an approximate Newton matrix, the residual stays exact."""
+    Maxwell row and the stretch column): an approximate Newton matrix, the residual stays exact.
+
+    The kernel leaves the ledger rows out (they never feed back), but the source power ``v_s i0`` has the
+    sensitivity ``v_s / (R_s + r_1)`` to the tab charge: without it IDA's Newton iterates of the ledger lag
+    one iteration behind the charges, which at a low feed resistance makes the ledger's corrections large
+    against its tolerance (IDA thrashed: 5x the steps, a Jacobian per step) and leaves the ledger that
+    iteration behind. The dense path therefore adds the ledger rows' entries, by finite differences of the
+    compiled rows (one evaluation per state and Jacobian: +20 % run time at 64 segments); on the band path
+    they lie outside the band."""
     rows, cols, mass = system.pat_rows, system.pat_cols, system.mass
     band = system.K + 2 if storage == "band" else None
     keep = np.abs(rows - cols) <= band if band else np.ones(len(rows), dtype=bool)
     vals = np.empty(len(rows))
     dense = band is None
     P, B, S, waveform, electrode = system._P, system._B, system._S, system.waveform, system.electrode
+    ledger_rows = np.arange(system.sQ.start, system.sQ.stop) if (dense and system.ledger) else None
+    assert not system.ledger or system.sQ.stop == system.n  # the ledger comes last in the layout
+    state_cols = range(system.sQ.start)
 
     def jac(t, y, yp, res, cj, JJ):
         kernel.newton_matrix(t, y, waveform(t), electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
                              JJ, dense)
+        if ledger_rows is not None:
+            with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
+                _ledger_entries(t, y, JJ)
+
+    def _ledger_entries(t, y, JJ):
+        f0 = system.rhs(t, y)
+        for c in state_cols:
+            h = 1e-7 * max(abs(y[c]), 1e-3)  # stretch-like states are offsets from rest: small steps there
+            yh = y.copy()
+            yh[c] += h
+            JJ[ledger_rows, c] = -(system.rhs(t, yh)[ledger_rows] - f0[ledger_rows]) / h
 
     return jac, band
 
 
+# -- output rows ------------------------------------------------------------------------------------------
+class _Rows:
+    """The output rows of a run, in time order: blocks (t, y, yp, lam_max) as IDA wrote them, and IDA's
+    steps offered one at a time, thinned uniformly in step index to at most ``limit`` of them: every step
+    is kept until twice the limit is held, then every other kept step is dropped and the stride doubles;
+    at the end ``limit`` of the held steps are picked evenly."""
+
+    def __init__(self, limit: int):
+        self.parts: list[tuple] = []  # (t[k], y[k, n], yp[k, n], lam_max[k], step index or -1)
+        self.between: list[tuple] = []  # rows that fall between earlier rows (flagged events of IDA's loop)
+        self.limit, self.stride, self.count, self.free = max(int(limit), 0), 1, 0, 0
+
+    @property
+    def last_t(self) -> float:
+        return float(self.parts[-1][0][-1]) if self.parts else -math.inf
+
+    def add(self, t, y, yp, lam_max) -> None:
+        """A row that is always kept (start, edge, event, stop, requested time); a repeated time is kept once."""
+        if t > self.last_t:
+            self.parts.append((np.array([t]), np.array(y, float)[None, :], np.array(yp, float)[None, :],
+                               np.array([lam_max]), -1))
+
+    def add_block(self, t, y, yp, lam_max) -> None:
+        """Rows as IDA wrote them; a block that starts at the last row's time replaces that row (a single one)
+        or drops its own first row."""
+        if self.parts and len(t) and t[0] <= self.last_t:
+            if len(self.parts[-1][0]) == 1 and self.parts[-1][4] < 0:
+                self.parts.pop()
+            else:
+                t, y, yp, lam_max = t[1:], y[1:], yp[1:], lam_max[1:]
+        if len(t):
+            self.parts.append((t, y, yp, lam_max, -1))
+
+    def add_between(self, t, y, yp, lam_max) -> None:
+        self.between.append((np.array([t]), np.array(y, float)[None, :], np.array(yp, float)[None, :],
+                             np.array([lam_max]), -1))
+
+    def offer(self, t, y, yp, lam_max) -> None:
+        """An accepted internal step: kept if its index falls on the stride."""
+        self.count += 1
+        if self.count % self.stride or t <= self.last_t:
+            return
+        self.parts.append((np.array([t]), y[None, :].copy(), yp[None, :].copy(), np.array([lam_max]), self.count))
+        self.free += 1
+        while self.free > 2 * self.limit and self.stride < 2**62:
+            self.stride *= 2
+            self.parts = [p for p in self.parts if p[4] < 0 or p[4] % self.stride == 0]
+            self.free = sum(1 for p in self.parts if p[4] >= 0)
+
+    def arrays(self):
+        if self.free > self.limit:
+            free = [k for k, p in enumerate(self.parts) if p[4] >= 0]
+            drop = set(free) - {free[i] for i in np.round(np.linspace(0, len(free) - 1, self.limit)).astype(int)}
+            self.parts = [p for k, p in enumerate(self.parts) if k not in drop]
+            self.free = self.limit
+        parts = self.parts + self.between
+        if len(parts) == 1:  # one block (the common uniform case) as IDA wrote it: no copy
+            return parts[0][:4]
+        joined = [np.concatenate([p[k] for p in parts]) for k in range(4)]
+        if self.between:
+            order = np.argsort(joined[0], kind="stable")
+            joined = [a[order] for a in joined]
+        return tuple(joined)
+
+
+def _clear_times(times: np.ndarray, edges: np.ndarray, t_end: float) -> np.ndarray:
+    """Requested output times inside (0, t_end), increasing, without those within rounding of an interval
+    edge (the edge is a row itself; IDA refuses an output that close to its start)."""
+    times = np.unique(np.asarray(times, float))
+    times = times[(times > 0.0) & (times < t_end)]
+    if len(times) == 0:
+        return times
+    k = np.clip(np.searchsorted(edges, times), 1, len(edges) - 1)
+    gap = np.minimum(times - edges[k - 1], edges[k] - times)
+    return times[gap > SAME_TIME * np.maximum(np.abs(times), t_end)]
+
+
+# -- events ---------------------------------------------------------------------------------------------
+class _EventLog:
+    """The physical events of a run: read from scikit-sundae's root list (cumulative over the solver's
+    life: only new roots are read), reported once per crossing (IDA may find a root again right after a
+    restart at an edge, within rounding of the first), and checked on the start state."""
+
+    def __init__(self, system: DeaSystem, names, g, dirs, policy: dict, voltage_of, t_end: float):
+        self.system, self.names, self.g, self.dirs = system, names, g, dirs
+        self.policy, self.voltage_of, self.t_end = policy, voltage_of, t_end
+        self.events: list[Event] = []
+        self.seen = 0
+        self.last: dict[str, float] = {}
+        self.stopped = False
+
+    def _report(self, k: int, t: float, y: np.ndarray) -> bool:
+        """Record event k at (t, y) unless it repeats the last report of k; True if it was recorded."""
+        name = self.names[k]
+        if name in self.last and abs(t - self.last[name]) <= SAME_TIME * max(abs(t), self.t_end):
+            return False
+        self.last[name] = t
+        act = self.policy.get(name, "stop")
+        v = self.voltage_of(t, y) if self.voltage_of else float("nan")
+        self.events.append(Event(name, float(t), float(y[self.system.iL] + self.system.lam0), float(v), act,
+                                 _EVENT_TEXT[name]))
+        self.stopped = self.stopped or act == "stop"
+        return True
+
+    def check_start(self, t: float, y: np.ndarray) -> None:
+        """Events whose function is already at or past zero (in its direction) at the start: IDA only finds
+        crossings, so a film that starts past the lock would never be flagged."""
+        if not self.names:
+            return
+        for k, (gk, d) in enumerate(zip(self.g(t, y), self.dirs)):
+            if d != 0 and d * gk >= 0.0:
+                self._report(k, t, y)
+
+    def take(self, res) -> list[tuple]:
+        """The new, distinct roots in ``res`` as rows (t, y, yp)."""
+        if res.i_events is None or len(res.i_events) <= self.seen:
+            return []
+        rows = []
+        for j in range(self.seen, len(res.i_events)):
+            t_ev, y_ev = float(res.t_events[j]), res.y_events[j]
+            if any([self._report(k, t_ev, y_ev) for k in np.nonzero(res.i_events[j])[0]]):
+                rows.append((t_ev, y_ev, res.yp_events[j]))
+        self.seen = len(res.i_events)
+        return rows
+
+
+# -- the run --------------------------------------------------------------------------------------------
 def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "dense",
               event_policy: dict[str, str] | None = None, pull_in_stretch: float | None = None,
               max_order: int = 5, max_step: float = 0.0, first_step: float = 0.0, voltage_of=None,
-              output_times: np.ndarray | None = None, y0: np.ndarray | None = None) -> Solution:
-    """Integrate ``system`` from rest to ``t_end`` [s].
+              output_times: np.ndarray | None = None, y0: np.ndarray | None = None, max_outputs: int = 1000,
+              memory_limit_bytes: float = DEFAULT_MEMORY_LIMIT_BYTES, max_num_steps: int = 100000) -> Solution:
+    """Integrate ``system`` from its start state to ``t_end`` [s].
 
     Parameters
     ----------
@@ -118,18 +417,40 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     pull_in_stretch : float or None
         The quasi-static EMI stretch that the pull-in event watches (None: no pull-in event).
     output_times : array or None
-        Times [s] at which the solution is returned, interpolated by IDA itself (its interpolant has the
-        order of its steps). Segment edges and event times are added. Default: 1001 uniform samples.
+        Times [s] at which the solution is returned, interpolated by IDA itself. Interval edges and event
+        times are added; times within rounding of an edge are the edge. None: IDA's accepted steps, thinned
+        uniformly in step index to at most ``max_outputs`` rows besides the start, the edges, the events and
+        the stop.
     y0 : array or None
         Start state at t = 0 (default: the film at rest, uncharged). Its derivative is made consistent; the
         electrode's remembered maximum stretch is kept as the system holds it.
+    max_outputs : int
+        Largest number of rows of the step grid (``analysis.output_points``).
+    memory_limit_bytes : float
+        A run whose estimated memory exceeds this is refused (SceneError) before anything is allocated.
+    max_num_steps : int
+        Most internal steps IDA may take between two outputs.
     """
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     mass = system.mass
+    stepping = output_times is None or system.needs_step_hook
+
+    # memory before anything is allocated; the breakpoints are counted before they are listed
+    n_edges, edge_key, edge_value = breakpoint_count(system, t_end)
+    if n_edges > MAX_BREAKPOINTS:
+        raise SceneError(edge_key, edge_value, f"at most {MAX_BREAKPOINTS} restart edges before t_end = {t_end:g} s "
+                                               f"(each restarts IDA and is an output row); this makes {n_edges}: "
+                                               f"fewer periods or stairs, or a shorter analysis.t_end_s")
+    requested = max_outputs if output_times is None else len(output_times)
+    check_memory(system, storage, requested + n_edges + 2, n_edges, memory_limit_bytes,
+                 {"outputs": ("analysis.output_points", max_outputs) if output_times is None
+                  else ("output_times", f"{requested} times"), "breakpoints": (edge_key, edge_value)})
+    edges = np.array([0.0, *system.breakpoints(t_end), t_end])
+    outs = None if output_times is None else _clear_times(output_times, edges, t_end)
 
     residual = system.residual_function()
-    last_t = [np.nan, 0]  # distinct residual times = step attempts (scikit-sundae exposes no step counter)
+    last_t = [0.0, 0]  # last residual time, distinct residual times (= step attempts; no step counter exposed)
 
     def resfn(t, y, yp, res):
         if t != last_t[0]:
@@ -138,7 +459,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         residual(t, y, yp, res)
 
     jacfn, extra = _jacfn_factory(system, storage)
-    options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=100000,
+    options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=max_num_steps,
                    max_step=max_step, first_step=first_step, algebraic_idx=system.algebraic_idx or None)
     if storage == "band":
         options.update(linsolver="band", lband=extra, uband=extra)
@@ -147,8 +468,8 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         def eventsfn(t, y, yp, ev):
             ev[:] = g(t, y)
 
-        # the batch path lets IDA stop at 'stop' events; the stepwise path checks every root itself
-        eventsfn.terminal = [stop and not system.needs_step_hook for stop in stops]
+        # IDA's own loop stops at 'stop' events; the stepping loop checks every root itself
+        eventsfn.terminal = [stop and not stepping for stop in stops]
         eventsfn.direction = dirs
         options.update(eventsfn=eventsfn, num_events=len(names))
 
@@ -157,125 +478,155 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     else:
         y = np.array(y0, float)
         yp = system.rhs(0.0, y) * mass
-    ts, ys, yps, lmax = [], [], [], []  # per segment; the first one includes the start
-    events: list[Event] = []
-    stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
-    edges = [0.0, *system.breakpoints(t_end), t_end]
-    outs = np.linspace(0.0, t_end, 1001) if output_times is None else np.asarray(output_times, float)
-    stopped = False
+    log = _EventLog(system, names, g, dirs, policy, voltage_of, t_end)
+    rows = _Rows(max_outputs - len(edges) if output_times is None else 0)
+    rows.add(0.0, y, yp, system.lam_max)
+    log.check_start(0.0, y)
+    stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
     wall0 = time.perf_counter()
-    solver = IDA(resfn, **options)
+    solver = None if log.stopped else IDA(resfn, **options)
     for a, b in zip(edges[:-1], edges[1:]):
+        if log.stopped:
+            break
         if b - a <= 0.0:
             continue
-        stats["segments"] += 1
+        stats["integration_intervals"] += 1
         if a > 0.0:
             stats["restarts"] += 1
             yp = system.rhs(a, y) * mass  # consistent derivative after the corner
-        tspan = np.array([a, *outs[(outs > a) & (outs < b)], b])
-        if system.needs_step_hook:
-            seg, seg_events, nfev, njev, steps = _segment_stepwise(solver, system, tspan, y, yp, stops, voltage_of,
-                                                                   with_start=not ts)
-            stats["steps"] = (stats["steps"] or 0) + steps
-        else:
-            seg, seg_events, nfev, njev = _segment_batch(solver, system, tspan, y, yp, voltage_of, with_start=not ts)
-        seg_t, seg_y, seg_yp, seg_lm = seg
-        ts.append(seg_t)
-        ys.append(seg_y)
-        yps.append(seg_yp)
-        lmax.append(seg_lm)
+        inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
+        try:
+            if stepping:
+                # the step budget of IDA's own loop over the same span with max_outputs outputs
+                budget = max_num_steps * (1 + max_outputs * (b - a) / t_end)
+                y, yp, nfev, njev, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
+                                                              keep_steps=outs is None, max_steps=budget)
+                stats["steps"] = (stats["steps"] or 0) + steps
+            else:
+                y, yp, nfev, njev = _interval_batch(solver, system, a, b, y, yp, inside, rows, log)
+        except _IdaFailure as exc:
+            t_fail, y_fail = (exc.t, exc.y) if exc.t is not None else (a, y)
+            raise _failure(system, exc.flag, str(exc), t_fail, y_fail, voltage_of, (a, b, last_t[0])) from None
         stats["residual_evaluations"] += nfev
         stats["jacobian_evaluations"] += njev
-        y, yp = seg_y[-1], seg_yp[-1]
-        for k, t_ev, y_ev in seg_events:
-            act = policy.get(names[k], "stop")
-            v = voltage_of(t_ev, y_ev) if voltage_of else float("nan")
-            events.append(Event(names[k], float(t_ev), float(y_ev[system.iL] + system.lam0), float(v), act,
-                                _EVENT_TEXT[names[k]]))
-            stopped = stopped or act == "stop"
-        if stopped:
-            break
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["step_attempts"] = last_t[1]
-    # one segment (the common case) is returned as IDA wrote it: at N = 4096 a copy is 130 MB of fresh pages
-    ys_arr, ts_arr, yps_arr, lmax_arr = (parts[0] if len(parts) == 1 else np.concatenate(parts)
-                                         for parts in (ys, ts, yps, lmax))
+    ts_arr, ys_arr, yps_arr, lmax_arr = rows.arrays()
+    stats["output_rows"] = len(ts_arr)
     if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):  # the sum: no array-sized temporary
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
+        good = max(bad - 1, 0)
         raise SolverError("the solution became non-finite", float(ts_arr[bad]),
-                          {"stretch": float(ys_arr[max(bad - 1, 0), system.iL] + system.lam0)},
-                          "the state left its physical domain; tighten rtol or check the events")
-    return Solution(ts_arr, ys_arr, yps_arr, lmax_arr, events, stats, stopped)
+                          {"stretch": float(ys_arr[good, system.iL] + system.lam0)},
+                          _drive_hint(system, (float(ts_arr[good]), float(ts_arr[bad]), last_t[0]))
+                          or "the state left its physical domain; tighten rtol or check the events")
+    return Solution(ts_arr, ys_arr, yps_arr, lmax_arr, log.events, stats, log.stopped)
 
 
-def _segment_stepwise(solver, system: DeaSystem, tspan: np.ndarray, y, yp, stops: list[bool], voltage_of,
-                      with_start: bool):
-    """One internal step at a time over tspan[0]..tspan[-1], updating the remembered maximum stretch after
-    each, returning IDA-interpolated states at the output times within each step, and stopping at the first
-    root of an event whose policy is 'stop'."""
-    a, b = tspan[0], tspan[-1]
-    solver.init_step(a, y, yp)
-    out, events, seen, t, steps, j = [], [], 0, a, 0, 1  # steps: accepted internal steps
-    if with_start:
-        out.append((a, np.array(y, float), np.array(yp, float), system.lam_max))
-    nfev = njev = 0
+def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, outs: np.ndarray, rows: _Rows,
+                       log: _EventLog, keep_steps: bool, max_steps: float):
+    """One internal step at a time over [a, b]: the remembered maximum stretch is updated after each step,
+    the steps are offered to ``rows`` (``keep_steps``) or the output times ``outs`` inside each step are
+    interpolated by IDA, every new event is a row, and the first event whose policy is 'stop' ends the run.
+    More than ``max_steps`` steps is too much work (IDA's own limit counts per call, here one step), and a
+    step that no longer advances the time is a failure. Returns the state at the end, the counters and the
+    number of accepted steps."""
+    _ida(solver.init_step, a, y, yp)
+    t, steps, j, res, repeats = a, 0, 0, None, 0
+    hook = system.needs_step_hook
     while t < b:
         lam_max_before = system.lam_max
-        res = solver.step(b, method="onestep", tstop=b)
+        res = _ida(solver.step, b, method="onestep", tstop=b)
         if not res.success:
-            raise _failure(system, res, float(res.t) if np.ndim(res.t) == 0 else t, y, voltage_of)
-        # after an interpolated output IDA's one-step mode first returns the current internal time again
-        steps += float(res.t) > t
-        t, y = float(res.t), res.y
-        nfev, njev = res.nfev, res.njev
+            raise _IdaFailure.of(res)
+        t_new, y = float(res.t), res.y
         # outputs inside this step: IDA's own interpolation (the solver may look back within its last step)
-        while j < len(tspan) - 1 and tspan[j] <= t:
-            o = solver.step(float(tspan[j]), method="normal", tstop=b)
-            out.append((float(o.t), o.y.copy(), o.yp.copy(), max(lam_max_before, o.y[system.iL] + system.lam0)))
+        while j < len(outs) and outs[j] <= t_new:
+            o = _ida(solver.step, float(outs[j]), method="normal", tstop=b)
+            rows.add(float(o.t), o.y, o.yp, max(lam_max_before, o.y[system.iL] + system.lam0))
             j += 1
-        system.lam_max = max(system.lam_max, y[system.iL] + system.lam0)
-        if res.status == 2 and res.i_events is not None:
-            fired = [k for row in res.i_events[seen:] for k in np.nonzero(row)[0]]
-            seen = len(res.i_events)
-            events += [(k, t, y.copy()) for k in fired]
-            if any(stops[k] for k in fired):
-                break
-    if not out or out[-1][0] < t:
-        out.append((t, y.copy(), res.yp.copy(), system.lam_max))
-    seg = (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]),
-           np.array([o[3] for o in out]))
-    return seg, events, nfev, njev, steps
+        if hook:
+            system.lam_max = max(system.lam_max, y[system.iL] + system.lam0)
+        if res.status == 2:  # a root: IDA returns the state interpolated there (the step itself comes next)
+            for t_ev, y_ev, yp_ev in log.take(res):
+                rows.add(t_ev, y_ev, yp_ev, system.lam_max)
+            if log.stopped:
+                return y, res.yp, res.nfev, res.njev, steps
+            continue
+        if t_new <= t:  # after an interpolated output IDA's one-step mode returns its internal time again
+            repeats += 1
+            if repeats > 2:  # h below the rounding of t: IDA "succeeds" without moving (a non-finite residual ahead)
+                raise _IdaFailure(-3, "the step size fell below the rounding of the time", t, np.array(y, float))
+            continue
+        repeats = 0
+        steps += 1
+        if steps > max_steps:
+            raise _IdaFailure(-1, IDA_FLAGS[-1][1], t, np.array(y, float))
+        t = t_new
+        if t >= b:
+            rows.add(b, y, res.yp, system.lam_max)
+        elif keep_steps:
+            rows.offer(t, y, res.yp, system.lam_max)
+    return y, res.yp, res.nfev, res.njev, steps
 
 
-def _segment_batch(solver, system: DeaSystem, tspan: np.ndarray, y, yp, voltage_of, with_start: bool):
-    """The whole segment in one call (IDA's loop in C, outputs interpolated by IDA at tspan); IDA itself
-    stops at terminal ('stop') events and appends the event state."""
-    if len(tspan) == 2:
+def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: np.ndarray, rows: _Rows,
+                    log: _EventLog):
+    """The whole interval in one call (IDA's loop in C, outputs interpolated by IDA at ``outs``); IDA
+    itself stops at terminal ('stop') events and appends the event state."""
+    if len(outs) == 0:
         # scikit-sundae's solve() returns every internal step for a two-point span: step to the end instead
-        solver.init_step(tspan[0], y, yp)
-        res = solver.step(float(tspan[1]), method="normal", tstop=float(tspan[1]))
-        if not res.success:
-            raise _failure(system, res, float(res.t), res.y, voltage_of)
-        ts_, ys_, yps_ = np.array([float(res.t)]), res.y[None, :], res.yp[None, :]
-        if with_start:
-            ts_, ys_, yps_ = np.append(tspan[0], ts_), np.vstack([y, ys_]), np.vstack([yp, yps_])
-    else:
-        res = solver.solve(tspan, y, yp)
-        if not res.success:
-            raise _failure(system, res, float(res.t[-1]), res.y[-1], voltage_of)
-        k0 = 0 if with_start else 1  # IDA's first row is the start
-        ts_, ys_, yps_ = res.t[k0:], res.y[k0:], res.yp[k0:]
-    out = (ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
-    events = []
-    if res.i_events is not None:
-        for row, t_ev, y_ev in zip(res.i_events, res.t_events, res.y_events):
-            events += [(k, float(t_ev), y_ev) for k in np.nonzero(row)[0]]
-    return out, events, res.nfev, res.njev
+        # (IDA returns at every root on the way, flagged ones included)
+        _ida(solver.init_step, a, y, yp)
+        while True:
+            res = _ida(solver.step, float(b), method="normal", tstop=float(b))
+            if not res.success:
+                raise _IdaFailure.of(res)
+            for t_ev, y_ev, yp_ev in log.take(res):
+                rows.add(t_ev, y_ev, yp_ev, system.lam_max)
+            if res.status != 2 or log.stopped:
+                break
+        rows.add(float(res.t), res.y, res.yp, system.lam_max)
+        return res.y, res.yp, res.nfev, res.njev
+    res = _ida(solver.solve, np.array([a, *outs, b]), y, yp)
+    if not res.success:
+        raise _IdaFailure.of(res)
+    ts_, ys_, yps_ = res.t, res.y, res.yp  # IDA's first row is the start: it replaces the start row
+    event_rows = log.take(res)
+    rows.add_block(ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
+    for t_ev, y_ev, yp_ev in event_rows:  # flagged events between outputs (a stop event is IDA's last row)
+        if t_ev not in ts_:
+            rows.add_between(t_ev, y_ev, yp_ev, system.lam_max)
+    return ys_[-1], yps_[-1], res.nfev, res.njev
 
 
-def _failure(system: DeaSystem, res, t: float, y: np.ndarray, voltage_of) -> SolverError:
+# -- failures -------------------------------------------------------------------------------------------
+def _drive_hint(system: DeaSystem, window: tuple) -> str:
+    """A hint naming the drive when its voltage is not finite at the failure: at the times in ``window``,
+    across the span they cover, at the start and at the breakpoints."""
+    lo, hi = min(window), max(window)
+    probes = [*window, 0.0, *np.linspace(lo, hi, 65)]
+    if breakpoint_count(system, hi)[0] <= 10000:
+        probes += list(system.breakpoints(hi))
+    for t in sorted(probes):  # the earliest bad time is named
+        try:
+            v = system.waveform(float(t))
+        except Exception as exc:  # a user function that raises is named as the cause, not hidden
+            return f"the drive failed at t = {t:.6g} s ({type(exc).__name__}: {exc}): check drive.function"
+        if not math.isfinite(v):
+            key = "drive.function" if system.scene.drive.waveform == "function" else "drive"
+            return (f"the drive's source voltage is not finite (v_s = {v} V at t = {t:.6g} s): check {key}, "
+                    f"not the tolerances")
+    return ""
+
+
+def _failure(system: DeaSystem, flag: int | None, message: str, t: float, y: np.ndarray, voltage_of,
+             window: tuple) -> SolverError:
     state = {"stretch": float(y[system.iL] + system.lam0)}
     if voltage_of is not None:
-        state["terminal_voltage_V"] = float(voltage_of(t, y))
-    hint = _HINTS.get(int(res.status), "see the SUNDIALS message")
-    return SolverError(f"IDA failed: {res.message} (status {res.status})", t, state, hint)
+        with np.errstate(all="ignore"):
+            state["terminal_voltage_V"] = float(voltage_of(t, y))
+    name, meaning, hint = IDA_FLAGS.get(flag, ("", message, "see the SUNDIALS message"))
+    hint = _drive_hint(system, (t, *window)) or hint
+    what = f"{name} ({flag}): {meaning}" if name else message
+    return SolverError(f"IDA failed: {what}", t, state, hint)

@@ -127,7 +127,8 @@ def reference_sine(rtol, N=8):
     return scene(elastomer={"branches": BRANCHES[:1]},
                  electrodes={"law": "percolation", "sheet_resistance_ohm_per_sq": 3e5, "density_ratio": 3.0},
                  drive={"waveform": "sine", "bias_V": 300.0, "amplitude_V": 200.0, "frequency_Hz": 200.0},
-                 analysis={"t_end_s": 0.02, "rtol": rtol, "segments": N, "output_points": 2001})
+                 analysis={"t_end_s": 0.02, "rtol": rtol, "segments": N, "output_points": 2001,
+                           "output_grid": "uniform"})  # runs compared sample by sample
 
 
 def test_errors_against_tight_reference_fall_with_rtol():
@@ -162,7 +163,8 @@ def test_terminal_current_is_the_rate_of_charge_and_beats_the_link_current():
                      electrodes={"law": "percolation", "sheet_resistance_ohm_per_sq": 1e6, "memory": False},
                      drive={"waveform": "sine", "bias_V": 1500.0, "amplitude_V": 1000.0, "frequency_Hz": 200.0},
                      load={"prestretch": 1.5},
-                     analysis={"t_end_s": 0.01, "rtol": rtol, "segments": 32, "output_points": 1001})
+                     analysis={"t_end_s": 0.01, "rtol": rtol, "segments": 32, "output_points": 1001,
+                               "output_grid": "uniform"})  # runs compared sample by sample
 
     ref_sim = Simulation(kilovolt(1e-11))
     assert ref_sim.plan.current_output == "rate_of_charge"

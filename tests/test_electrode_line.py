@@ -87,7 +87,8 @@ def test_transient_clamped_sine_matches_ladder_admittance():
     periods = 12
     scene = clamped(8, waveform="sine", amplitude_V=V, frequency_Hz=f)
     # the last two periods on exact sample times
-    scene = scene.replace(analysis={"t_end_s": periods / f, "rtol": 1e-8, "output_points": periods * 400 + 1})
+    scene = scene.replace(analysis={"t_end_s": periods / f, "rtol": 1e-8, "output_points": periods * 400 + 1,
+                                    "output_grid": "uniform"})
     r = Simulation(scene).run()
     _, Y = ladder_Y(8, 2 * np.pi * f)
     t, i = r["time_s"], r["current_A"]

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
+from ..errors import SceneError
 from ..kinematics import gent_lock_stretch
 from ..mechanics import Mechanics
 from ..scene import Scene
@@ -27,6 +28,9 @@ _STRETCH_CAP = 20.0
 _LOCK_FRACTION = 0.999
 # Without voltage_max_V, the curve is shown up to this multiple of the EMI voltage.
 _EMI_VOLTAGE_SPAN = 2.0
+# Bytes per curve point of a quasi-static job: ~190 in memory (the curve, its landmarks, the plots; measured
+# at 1e6 and 3e6 points) and ~63 in curve.csv.
+_BYTES_PER_POINT = 256
 
 
 @dataclass
@@ -121,8 +125,14 @@ def solve_quasistatic(scene: Scene) -> QuasiStaticResult:
         The curve (stretch, voltage [V], fields [V/m]), the EMI (or None when the curve is monotonic), the
         state a voltage ramp snaps to, and the blocking stress [Pa] against voltage at the clamp stretch.
     """
-    mech = Mechanics.from_scene(scene)
     a = scene.analysis
+    if a.points * _BYTES_PER_POINT > a.memory_limit_bytes:
+        raise SceneError("analysis.points", a.points,
+                         f"at most {int(a.memory_limit_bytes // _BYTES_PER_POINT)} points within "
+                         f"analysis.memory_limit_bytes = {a.memory_limit_bytes:.4g} (estimated "
+                         f"{a.points * _BYTES_PER_POINT / 2**30:.3g} GiB: ~{_BYTES_PER_POINT} B per point for the "
+                         f"curve, its plots and curve.csv); fewer points or raise analysis.memory_limit_bytes")
+    mech = Mechanics.from_scene(scene)
     lam0 = mech.rest_stretch()
     lock = mech.lock_stretch
     if math.isinf(lock):
