@@ -89,8 +89,8 @@ class Plan:
         # Without the ledger IDA's rtol stops at 1e-3 rtol: below a feed drop of 1e-3 the terminal current is
         # the rate of the total charge, which does not need the link current resolved. The ledger's source
         # power v_s i0 does use the link current (v_s - v_1) / (R_s + r_1): stopped there, the charges' weight
-        # (1e-3 rtol |u|) allowed a link-current error of 1e-3 rtol V / R_feed, up to 230 x the current
-        # target, and the ledger closed only to 70 x rtol (vhb_sine at 10 ohm, 1 ohm/sq: 7e-5 at rtol 1e-6;
+        # (1e-3 rtol |u|) allowed a link-current error of 1e-3 rtol V / R_feed, 130 x the current target
+        # (vhb_sine at 10 ohm, 1 ohm/sq), and the ledger closed only to 70 x rtol there (7e-5 at rtol 1e-6;
         # 2e-2 at rtol 1e-4 with the feed at 0 ohm). With the ledger IDA's rtol goes down to the current
         # target, bounded by double precision.
         floor = _RTOL_FLOOR if self.ledger else max(_RTOL_FLOOR, 1e-3 * rtol)

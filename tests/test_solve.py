@@ -85,10 +85,15 @@ def test_rows_resolve_the_ringing_of_vhb_step():
         assert (min(per_period) >= 20) == (grid == "steps"), (grid, per_period)
 
 
-def test_step_rows_are_idas_own_steps_and_agree_with_its_interpolation():
+LOW_FEED = dict(drive={"series_resistance_ohm": 0.0}, electrodes={"sheet_resistance_ohm_per_sq": 1.0})
+
+
+@pytest.mark.parametrize("name, changes", [("vhb_step", {}), ("vhb_sine", LOW_FEED)])
+def test_step_rows_are_idas_own_steps_and_agree_with_its_interpolation(name, changes):
     """At the same times IDA's interpolation (explicit output times) and the step rows agree within the
-    tolerance in every output, also those read from y' (current, stretch rate); the ledger is the same."""
-    sc = builtin.load("vhb_step").replace(analysis={"t_end_s": 0.05})
+    tolerance in every output, also those read from y' (the low-feed sine's current is the rate of charge);
+    the ledger is the same."""
+    sc = builtin.load(name).replace(analysis={"t_end_s": 0.05}, **changes)
     a = Simulation(sc).run()
     times = np.union1d(a.t[1::3], np.linspace(0.0, 0.05, 301))
     b = Simulation(sc).run(output_times=times)
@@ -101,13 +106,13 @@ def test_step_rows_are_idas_own_steps_and_agree_with_its_interpolation():
         assert np.abs(xa - xb).max() <= 10 * rtol * np.ptp(xa), name
     la, lb = a.ledger(), b.ledger()
     assert abs(la["source_energy_J"] - lb["source_energy_J"]) <= 10 * rtol * abs(la["source_energy_J"])
-    # the uniform grid gets edges as rows too, and both count the same integration intervals
+    # the uniform grid gets edges as rows too, and all count the same integration intervals
     u = Simulation(uniform(sc)).run()
-    edges = [sc.drive.start_s, sc.drive.start_s + sc.drive.rise_s]
+    edges = a.system.breakpoints(0.05)
     for r in (a, b, u):
         assert np.all(np.diff(r.t) > 0) and r.t[0] == 0.0 and r.t[-1] == 0.05
         assert all(np.any(r.t == e) for e in edges)
-        assert r.stats["integration_intervals"] == 3 and "segments" not in r.stats
+        assert r.stats["integration_intervals"] == len(edges) + 1 and "segments" not in r.stats
 
 
 def test_output_points_bounds_the_step_rows():
@@ -131,21 +136,21 @@ def test_stop_and_flagged_events_are_rows_on_both_grids():
 
 # -- output times near edges and IDA's flags (issue 13 item 2) -------------------------------------------
 def test_output_time_within_rounding_of_a_breakpoint_runs():
-    """linspace(0, 0.06, 51) puts an output ~1e-18 s after a stair edge: IDA returned IDA_TOO_CLOSE (-60),
+    """linspace(0, t_end, 51) puts an output ~1e-18 s after a stair edge: IDA returned IDA_TOO_CLOSE (-60),
     which scikit-sundae turned into KeyError: -60. The edge itself is the row."""
+    t_end = 0.01 + 5 * 0.01  # 0.060000000000000005, as a user's start + steps x duration
     sc = Scene.from_dict({"drive": {"waveform": "staircase", "step_V": 100.0, "step_duration_s": 0.01, "steps": 5,
                                     "rise_s": 1e-4, "start_s": 0.01},
-                          "analysis": {"kind": "transient", "t_end_s": 0.06, "output_points": 51, "segments": 2,
+                          "analysis": {"kind": "transient", "t_end_s": t_end, "output_points": 51, "segments": 2,
                                        "output_grid": "uniform"}})
     sim = Simulation(sc)
-    edges = np.array(sim.system.breakpoints(0.06))
-    grid = np.linspace(0.0, 0.06, 51)
-    assert np.any(np.abs(grid[:, None] - edges[None, :]) < 1e-15)  # the case that failed
+    edges = np.array(sim.system.breakpoints(t_end))
+    gaps = np.linspace(0.0, t_end, 51)[:, None] - edges[None, :]
+    assert np.any((gaps > 0) & (gaps < 1e-15))  # the case that failed
     r = sim.run()
     assert all(np.any(r.t == e) for e in edges)
-    assert np.diff(r.t).min() > SAME_TIME * 0.06
-    v = r["source_voltage_V"]
-    assert v[-1] == pytest.approx(500.0)
+    assert np.diff(r.t).min() > SAME_TIME * t_end
+    assert r["source_voltage_V"][-1] == pytest.approx(500.0)
 
 
 def test_forced_ida_failure_is_a_solver_error_with_a_hint():
@@ -307,15 +312,15 @@ def test_a_non_finite_drive_is_named_not_the_tolerances(monkeypatch):
 
 
 # -- the ledger at loose tolerances (issue 13 item 6) -----------------------------------------------------
-@pytest.mark.parametrize("rtol", [1e-4, 1e-6])
+@pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
 def test_ledger_closes_at_the_states_accuracy_on_a_low_resistance_sine(rtol):
     """vhb_sine fed without series resistance through 1 ohm/sq electrodes: the source power v_s i0 with i0 a
-    small difference of kilovolts. main closed the ledger to 5.5e-3 at rtol 1e-4 (734,009 steps) and
-    2.6e-5 at 1e-6."""
-    sc = builtin.load("vhb_sine").replace(analysis={"rtol": rtol, "t_end_s": 0.05},
-                                          drive={"series_resistance_ohm": 0.0},
-                                          electrodes={"sheet_resistance_ohm_per_sq": 1.0})
+    small difference of kilovolts. main closed the ledger to 5.5e-3 at rtol 1e-4 (734,009 steps, a
+    Jacobian per step), 2.6e-5 at 1e-6 and 1.7e-6 at 1e-8. At 1e-8 the link current is resolved only to
+    the rounding of v_s - v_1 (IDA's rtol at its floor of 1e-12): there only IDA's health is asserted."""
+    sc = builtin.load("vhb_sine").replace(analysis={"rtol": rtol, "t_end_s": 0.05}, **LOW_FEED)
     r = Simulation(sc).run()
     ledger = r.ledger()
-    assert ledger["relative_residual"] < 10 * rtol, ledger
-    assert r.stats["step_attempts"] < 20000
+    assert ledger["relative_residual"] < (10 * rtol if rtol > 1e-8 else 1e-5), ledger
+    # Newton healthy: the ledger's rows in the Newton matrix keep IDA from a Jacobian every few steps
+    assert r.stats["jacobian_evaluations"] < 0.1 * r.stats["step_attempts"], r.stats
