@@ -576,7 +576,7 @@ def integrate_direct(system, t_end: float, tol, storage: str = "dense", max_orde
     rows = 1 + sum(len(tspan) - 1 for _, _, tspan in spans)
     T, Y, YP = np.empty(rows), np.empty((rows, system.n)), np.empty((rows, system.n))
     T[0], Y[0], YP[0] = 0.0, y, yp
-    stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, segments=0, restarts=0)
+    stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
     events: list[tuple[str, float, np.ndarray]] = []
     stopped = False
     wall0 = time.perf_counter()
@@ -587,7 +587,7 @@ def integrate_direct(system, t_end: float, tol, storage: str = "dense", max_orde
     try:
         lib, mem = solver.lib, solver.mem.value
         for a, b, tspan in spans:
-            stats["segments"] += 1
+            stats["integration_intervals"] += 1
             if a > 0.0:
                 stats["restarts"] += 1
                 y = Y[row]

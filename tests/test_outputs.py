@@ -213,7 +213,7 @@ def film(mode, **over):
                        "shear_modulus_Pa": 1e5, "capacitance_factor": 0.85},
         "drive": {"waveform": "step", "amplitude_V": 700.0, "start_s": 1e-5, "rise_s": 1e-4,
                   "series_resistance_ohm": 1e3},
-        "analysis": {"kind": "transient", "segments": 8, "rtol": 1e-8, "output_points": 2001},
+        "analysis": {"kind": "transient", "segments": 8, "rtol": 1e-8, "output_points": 2001, "output_grid": "uniform"},
     }
     return Scene.from_dict(data).replace(**over)  # replace: a new waveform drops the step's keys
 

@@ -112,6 +112,8 @@ FUZZ: dict[str, dict] = {
         "linear_solver": st.sampled_from(["auto", "dense", "band"]),
         "max_order": st.integers(1, 5),
         "max_step_s": st.just(0.0),
+        "output_grid": st.sampled_from(["steps", "uniform"]),
+        "memory_limit_bytes": IGNORED,  # the stress tests and test_solve check the refusal
         "atol_stretch": maybe(log_uniform(1e-9, 1e-5), 3),
         "atol_voltage_V": maybe(log_uniform(1e-6, 1e-2), 3),
         "atol_current_A": maybe(log_uniform(1e-12, 1e-6), 3),
