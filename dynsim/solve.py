@@ -30,11 +30,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from sksundae.ida import IDA
 
 from . import kernel
 from .errors import SceneError, SolverError
-from .system import LEDGER, DeaSystem
+from .system import DeaSystem
 
 #: Default of ``analysis.memory_limit_bytes``: 2 GiB.
 DEFAULT_MEMORY_LIMIT_BYTES = 2.0 * 2**30
@@ -117,7 +118,8 @@ IDA_FLAGS: dict[int, tuple[str, str, str]] = {
     -9: ("IDA_REP_RES_ERR", "repeated recoverable residual errors", "check the drive and the start state"),
     -10: ("IDA_RTFUNC_FAIL", "an event function failed", "the state left the events' domain"),
     -11: ("IDA_CONSTR_FAIL", "the inequality constraints could not be met", "the state left its physical domain"),
-    -12: ("IDA_FIRST_RES_FAIL", "the residual failed at its first call", "check the start state and the drive at t = 0"),
+    -12: ("IDA_FIRST_RES_FAIL", "the residual failed at its first call",
+          "check the start state and the drive at t = 0"),
     -13: ("IDA_LINESEARCH_FAIL", "the line search of the initial condition failed", "check the start state"),
     -14: ("IDA_NO_RECOVERY", "a recoverable residual or linear-solver error could not be recovered",
           "the state left its physical domain"),
@@ -225,6 +227,21 @@ def check_memory(system: DeaSystem, storage: str, rows: int, breakpoints: int, l
     return est
 
 
+def _refuse_oversized(system: DeaSystem, t_end: float, storage: str, max_outputs: int, output_times,
+                      limit_bytes: float) -> None:
+    """Before anything is allocated: refuse more restart edges than a run can take (counted, not listed)
+    and a run whose estimated memory exceeds ``limit_bytes``."""
+    n_edges, edge_key, edge_value = breakpoint_count(system, t_end)
+    if n_edges > MAX_BREAKPOINTS:
+        raise SceneError(edge_key, edge_value, f"at most {MAX_BREAKPOINTS} restart edges before t_end = {t_end:g} s "
+                                               f"(each restarts IDA and is an output row); this makes {n_edges}: "
+                                               f"fewer periods or stairs, or a shorter analysis.t_end_s")
+    requested = max_outputs if output_times is None else len(output_times)
+    rows_key = ("analysis.output_points", max_outputs) if output_times is None else ("output_times", f"{requested} times")
+    check_memory(system, storage, requested + n_edges + 2, n_edges, limit_bytes,
+                 {"outputs": rows_key, "breakpoints": (edge_key, edge_value)})
+
+
 # -- the Newton matrix ------------------------------------------------------------------------------------
 def _jacfn_factory(system: DeaSystem, storage: str):
     """IDA's Jacobian callback (compiled assembly of ``cj M - df/dy``) and the band half-width (or None).
@@ -235,35 +252,47 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     sensitivity ``v_s / (R_s + r_1)`` to the tab charge: without it IDA's Newton iterates of the ledger lag
     one iteration behind the charges, which at a low feed resistance makes the ledger's corrections large
     against its tolerance (IDA thrashed: 5x the steps, a Jacobian per step) and leaves the ledger that
-    iteration behind. The dense path therefore adds the ledger rows' entries, by finite differences of the
-    compiled rows (one evaluation per state and Jacobian: +20 % run time at 64 segments); on the band path
-    they lie outside the band."""
+    iteration behind. The dense path therefore adds the ledger rows' entries, by compiled finite differences
+    of the rows (one evaluation per state and Jacobian); on the band path they lie outside the band."""
     rows, cols, mass = system.pat_rows, system.pat_cols, system.mass
     band = system.K + 2 if storage == "band" else None
     keep = np.abs(rows - cols) <= band if band else np.ones(len(rows), dtype=bool)
     vals = np.empty(len(rows))
     dense = band is None
     P, B, S, waveform, electrode = system._P, system._B, system._S, system.waveform, system.electrode
-    ledger_rows = np.arange(system.sQ.start, system.sQ.stop) if (dense and system.ledger) else None
+    ledger_rows = dense and system.ledger
     assert not system.ledger or system.sQ.stop == system.n  # the ledger comes last in the layout
-    state_cols = range(system.sQ.start)
+    f0, f1, yh = np.empty(system.n), np.empty(system.n), np.empty(system.n)
 
     def jac(t, y, yp, res, cj, JJ):
-        kernel.newton_matrix(t, y, waveform(t), electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
-                             JJ, dense)
-        if ledger_rows is not None:
-            with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
-                _ledger_entries(t, y, JJ)
-
-    def _ledger_entries(t, y, JJ):
-        f0 = system.rhs(t, y)
-        for c in state_cols:
-            h = 1e-7 * max(abs(y[c]), 1e-3)  # stretch-like states are offsets from rest: small steps there
-            yh = y.copy()
-            yh[c] += h
-            JJ[ledger_rows, c] = -(system.rhs(t, yh)[ledger_rows] - f0[ledger_rows]) / h
+        if not ledger_rows:
+            kernel.newton_matrix(t, y, waveform(t), electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
+                                 JJ, dense)
+            return
+        inputs = system._time_inputs(t)  # (v_s, prescribed stretch and rate): a pwl or user drive costs us
+        kernel.newton_matrix(t, y, inputs[0], electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals, JJ,
+                             dense)
+        with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
+            _ledger_newton_entries(t, y, *inputs, electrode.lam_max, P, B, system.sQ.start, JJ, f0, f1, yh)
 
     return jac, band
+
+
+@njit(cache=True)
+def _ledger_newton_entries(t, y, vs, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
+    """``-d f_q / d y_c`` of the ledger rows q >= q0 (the last rows) in every state column c < q0 into the
+    Newton matrix ``JJ``, by forward differences of the compiled rows (steps 1e-7 of the state, at least
+    1e-10: the stretch-like states are offsets from rest)."""
+    n = len(y)
+    kernel.rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, f0)
+    yh[:] = y
+    for c in range(q0):
+        yh[c] = y[c] + 1e-7 * max(abs(y[c]), 1e-3)
+        kernel.rows(t, yh, vs, lam_p, dlam_p, lam_max, P, B, f1)
+        h = yh[c] - y[c]  # the step as represented
+        for r in range(q0, n):
+            JJ[r, c] = (f0[r] - f1[r]) / h
+        yh[c] = y[c]
 
 
 # -- output rows ------------------------------------------------------------------------------------------
@@ -436,16 +465,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     mass = system.mass
     stepping = output_times is None or system.needs_step_hook
 
-    # memory before anything is allocated; the breakpoints are counted before they are listed
-    n_edges, edge_key, edge_value = breakpoint_count(system, t_end)
-    if n_edges > MAX_BREAKPOINTS:
-        raise SceneError(edge_key, edge_value, f"at most {MAX_BREAKPOINTS} restart edges before t_end = {t_end:g} s "
-                                               f"(each restarts IDA and is an output row); this makes {n_edges}: "
-                                               f"fewer periods or stairs, or a shorter analysis.t_end_s")
-    requested = max_outputs if output_times is None else len(output_times)
-    check_memory(system, storage, requested + n_edges + 2, n_edges, memory_limit_bytes,
-                 {"outputs": ("analysis.output_points", max_outputs) if output_times is None
-                  else ("output_times", f"{requested} times"), "breakpoints": (edge_key, edge_value)})
+    _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
     edges = np.array([0.0, *system.breakpoints(t_end), t_end])
     outs = None if output_times is None else _clear_times(output_times, edges, t_end)
 
