@@ -260,7 +260,8 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     vals = np.empty(len(rows))
     dense = band is None
     P, B, S, waveform, electrode = system._P, system._B, system._S, system.waveform, system.electrode
-    ledger_rows = dense and system.ledger
+    # (an ideal source has no feed resistance for the ledger to lag through: its entries are left out)
+    ledger_rows = dense and system.ledger and not system.ideal_source
     assert not system.ledger or system.sQ.stop == system.n  # the ledger comes last in the layout
     f0, f1, yh = np.empty(system.n), np.empty(system.n), np.empty(system.n)
 
@@ -279,16 +280,16 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 
 
 @njit(cache=True)
-def _ledger_newton_entries(t, y, vs, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
+def _ledger_newton_entries(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
     """``-d f_q / d y_c`` of the ledger rows q >= q0 (the last rows) in every state column c < q0 into the
     Newton matrix ``JJ``, by forward differences of the compiled rows (steps 1e-7 of the state, at least
     1e-10: the stretch-like states are offsets from rest)."""
     n = len(y)
-    kernel.rows(t, y, vs, lam_p, dlam_p, lam_max, P, B, f0)
+    kernel.rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f0)
     yh[:] = y
     for c in range(q0):
         yh[c] = y[c] + 1e-7 * max(abs(y[c]), 1e-3)
-        kernel.rows(t, yh, vs, lam_p, dlam_p, lam_max, P, B, f1)
+        kernel.rows(t, yh, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f1)
         h = yh[c] - y[c]  # the step as represented
         for r in range(q0, n):
             JJ[r, c] = (f0[r] - f1[r]) / h
@@ -517,8 +518,9 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
         try:
             if stepping:
-                # the step budget of IDA's own loop over the same span with max_outputs outputs
-                budget = max_num_steps * (1 + max_outputs * (b - a) / t_end)
+                # IDA's own budget: max_num_steps per output interval, here per window of t_end / max_outputs
+                # (a budget for the whole interval would let a hopeless run take 1e8 steps before it fails)
+                budget = (max_num_steps, t_end / max(max_outputs, 1))
                 y, yp, nfev, njev, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
                                                               keep_steps=outs is None, max_steps=budget)
                 stats["steps"] = (stats["steps"] or 0) + steps
@@ -544,15 +546,17 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
 
 
 def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, outs: np.ndarray, rows: _Rows,
-                       log: _EventLog, keep_steps: bool, max_steps: float):
+                       log: _EventLog, keep_steps: bool, max_steps: tuple[float, float]):
     """One internal step at a time over [a, b]: the remembered maximum stretch is updated after each step,
     the steps are offered to ``rows`` (``keep_steps``) or the output times ``outs`` inside each step are
     interpolated by IDA, every new event is a row, and the first event whose policy is 'stop' ends the run.
-    More than ``max_steps`` steps is too much work (IDA's own limit counts per call, here one step), and a
+    More than ``max_steps[0]`` steps within a window of ``max_steps[1]`` seconds is too much work (IDA's own limit counts per call, here one step), and a
     step that no longer advances the time is a failure. Returns the state at the end, the counters and the
     number of accepted steps."""
     _ida(solver.init_step, a, y, yp)
     t, steps, j, res, repeats = a, 0, 0, None, 0
+    limit, window = max_steps
+    window_start, window_steps = a, 0
     hook = system.needs_step_hook
     while t < b:
         lam_max_before = system.lam_max
@@ -580,7 +584,10 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
             continue
         repeats = 0
         steps += 1
-        if steps > max_steps:
+        if t_new - window_start > window:
+            window_start, window_steps = t_new, 0
+        window_steps += 1
+        if window_steps > limit:
             raise _IdaFailure(-1, IDA_FLAGS[-1][1], t, np.array(y, float))
         t = t_new
         if t >= b:

@@ -273,7 +273,8 @@ def test_sigterm_while_writing_leaves_the_old_state_or_nothing(tmp_path, earlier
     output unchanged (or nothing), or, if the run won the race, the complete new output; never a part."""
     rows = 50_000
     scene_file = tmp_path / "big.toml"
-    scene_file.write_text(SHORT_STEP.replace("rtol = 1e-6", f"rtol = 1e-6\noutput_points = {rows}"))
+    scene_file.write_text(SHORT_STEP.replace("rtol = 1e-6", f"rtol = 1e-6\noutput_points = {rows}\n"
+                                                            'output_grid = "uniform"'))
     out = tmp_path / "out"
     before = _old_output(tmp_path)[1] if earlier else None
     p = subprocess.Popen([sys.executable, "-m", "dynsim.cli", "run", str(scene_file), "--out", str(out)],

@@ -390,7 +390,10 @@ def check_sheet_resistance(runs, mode):
     assert rel_err(r["sheet_resistance_ohm_per_sq"], R) < 1e-4
     # and the memory is real: unloading keeps the resistance above the no-memory law
     R_free = percolation_R_sq(sc.replace(electrodes={"memory": False}), lam, lam, lam[0])
-    assert np.min(r["sheet_resistance_ohm_per_sq"][~loading] / R_free[~loading]) > 1.0
+    ratio = r["sheet_resistance_ohm_per_sq"] / R_free
+    assert np.min(ratio[~loading]) > 1.0 - 1e-12
+    unloaded = lam < lam_max * (1.0 - 1e-6)  # clearly below the maximum, not within its rounding
+    assert np.any(unloaded) and np.min(ratio[unloaded]) > 1.0
 
 
 def check_electrode_resistance(runs, mode):

@@ -39,8 +39,14 @@ def wall_clock_guard(seconds: float):
 CASES = cases()
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, id=c.name, marks=[pytest.mark.slow] if c.slow else [])
-                                  for c in CASES])
+def _marks(c):
+    marks = [pytest.mark.slow] if c.slow else []
+    if c.known_defect:
+        marks.append(pytest.mark.xfail(strict=True, reason=c.known_defect))
+    return marks
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.name, marks=_marks(c)) for c in CASES])
 def test_stress_case_ends_in_its_outcome(case):
     with wall_clock_guard(case.wall_limit_s):
         sim = Simulation(case.scene)
