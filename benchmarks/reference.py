@@ -21,5 +21,6 @@ def reference_scene(N: int = 64, rtol: float = 1e-6, linear_solver: str = "auto"
         # scipy integrates the equations only: dynsim watches no events here either (same work)
         "events": {"pull_in": "off", "gent_lock": "off", "percolation_loss": "off"},
         "analysis": {"kind": "transient", "t_end_s": 0.05, "segments": N, "rtol": rtol,
-                     "linear_solver": linear_solver, "ledger": ledger, "output_points": 2001},
+                     "linear_solver": linear_solver, "ledger": ledger, "output_points": 2001,
+                     "output_grid": "uniform"},  # errors are measured on 2001 uniform samples
     })
