@@ -94,3 +94,298 @@ def test_ledger_closes_across_hundreds_of_switching_events_and_shrinks_with_the_
         assert all(v >= 0.0 for v in led.dissipated.values())  # nothing dissipates negative energy
     assert residual[1e-8] < 1e-4
     assert residual[1e-8] < 0.1 * residual[1e-6]
+
+
+# -- compiled stamps against the Python reference -------------------------------------------------------------
+DROP = DiodeModel("DDROP", "drop", 0.7, 0.5, 1e-6, 0.05)
+SWITCHED = DiodeModel("DSW", "drop", 0.7, 0.5, 1e-6, 0.0)
+EXP_RS = DiodeModel("DEXPRS", "exp", saturation_current_A=1e-12, emission_coefficient=2.0, series_resistance_ohm=3.0)
+EXP = DiodeModel("DEXP", "exp", saturation_current_A=1e-12, emission_coefficient=2.0)
+
+
+def zoo() -> Circuit:
+    """Every element kind once (a three-winding coupled group, both diode forms, both port modes)."""
+    return Circuit([
+        VoltageSource("V1", "n1", "0", Drive(waveform="sine", bias_V=2.0, amplitude_V=3.0, frequency_Hz=1e3)),
+        Resistor("R1", "n1", "n2", 10.0), Capacitor("C1", "n2", "n3", 1e-6, 1.0), Resistor("R2", "n3", "0", 50.0),
+        Inductor("L1", "n2", "n4", 1e-3, 0.5), Inductor("L2", "n5", "0", 2e-3, 0.2), Inductor("L3", "n4", "n5", 3e-3),
+        Coupling("K1", "L1", "L2", 0.6), Coupling("K2", "L2", "L3", -0.3),
+        CurrentSource("I1", "0", "n4", Drive(waveform="ramp", amplitude_V=1.0, rise_s=1e-3)),
+        Diode("D1", "n4", "n6", DROP), Diode("D2", "n6", "0", SWITCHED), Diode("D3", "n5", "n6", EXP_RS),
+        Diode("D4", "n3", "n6", EXP), Switch("S1", "n6", "n7", SwitchModel("SWM", 0.2, 1e-7)),
+        Resistor("R3", "n7", "0", 100.0), ActuatorPort("XDEA", "n7", "0")])
+
+
+@pytest.mark.parametrize("actuator", [FixedCapacitor(2e-9, 500.0), None], ids=["stand-in", "external port"])
+def test_compiled_stamps_equal_the_python_reference_for_every_element_kind(actuator):
+    asm = Assembly(zoo(), actuator)
+    kinds = {KIND_NAMES[k] for k in asm.E[:, 0]}
+    assert kinds == set(KIND_NAMES)  # a new element kind must join the zoo
+    rng = np.random.default_rng(7)
+    ledger = list(asm.energy_index.values())
+    for _ in range(20):
+        y = rng.standard_normal(asm.n) * rng.choice([0.01, 1.0, 30.0])
+        sw = rng.integers(0, 2, len(asm.elements)).astype(float)
+        t = rng.uniform(0, 2e-3)
+        f, f_ref = asm.rhs(t, y, sw), asm.reference_rows(t, y, sw)
+        assert np.allclose(f, f_ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(f_ref)))
+        J, J_ref = asm.jacobian_dense(t, y, sw), asm.reference_jacobian(t, y, sw)
+        assert np.allclose(J, J_ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(J_ref)))
+        # and the reference Jacobian is the derivative of the reference rows (energy rows excepted)
+        J_fd = np.empty_like(J_ref)
+        for j in range(asm.n):
+            h = 1e-6 * max(1.0, abs(y[j]))
+            yp, ym = y.copy(), y.copy()
+            yp[j] += h
+            ym[j] -= h
+            J_fd[:, j] = (asm.reference_rows(t, yp, sw) - asm.reference_rows(t, ym, sw)) / (2 * h)
+        rows = np.setdiff1d(np.arange(asm.n), ledger)
+        assert np.allclose(J_ref[rows], J_fd[rows], rtol=1e-5, atol=1e-6 * np.max(np.abs(J_ref)))
+
+
+def test_kirchhoff_and_the_coupled_inductance_matrix():
+    """KCL rows are current balances (a 2 A source into 5 ohm), and the coupled group's rates solve
+    L di/dt = v - R i with L_12 = k sqrt(L1 L2)."""
+    c = Circuit([CurrentSource("I1", "0", "a", dc(2.0)), Resistor("R1", "a", "0", 5.0),
+                 VoltageSource("V1", "p", "0", dc(3.0)), Inductor("L1", "p", "0", 1e-3, 0.5, 1.0),
+                 VoltageSource("V2", "q", "0", dc(-1.0)), Inductor("L2", "q", "0", 4e-3, 0.0, -2.0),
+                 Coupling("K1", "L1", "L2", 0.5)])
+    asm = Assembly(c)
+    y = asm.consistent(0.0, asm.initial_state(), np.zeros(len(asm.elements)))
+    assert y[asm.node_index["a"]] == pytest.approx(10.0)
+    rate = asm.rhs(0.0, y, np.zeros(len(asm.elements)))
+    L = np.array([[1e-3, 0.5 * math.sqrt(4e-6)], [0.5 * math.sqrt(4e-6), 4e-3]])
+    expected = np.linalg.solve(L, [3.0 - 0.5 * 1.0, -1.0])
+    got = [rate[asm.state_index["L1"]], rate[asm.state_index["L2"]]]
+    assert got == pytest.approx(expected, rel=1e-12)
+    assert asm.stored_energy(y)["L1+L2"] == pytest.approx(0.5 * np.array([1.0, -2.0]) @ L @ [1.0, -2.0])
+
+
+def test_index_two_topologies_are_rejected_with_the_elements_named():
+    with pytest.raises(SceneError, match="loop of capacitors and voltage sources"):
+        Assembly(Circuit([VoltageSource("V1", "a", "0", dc(1.0)), Capacitor("C1", "a", "0", 1e-6)]))
+    with pytest.raises(SceneError, match="cutset") as err:
+        Assembly(Circuit([CurrentSource("I1", "0", "a", dc(1.0)), Inductor("L1", "a", "b", 1e-3),
+                          Resistor("R1", "b", "0", 1.0)]))
+    assert "I1" in str(err.value) and "L1" in str(err.value)
+    with pytest.raises(SceneError, match="float"):
+        Assembly(Circuit([VoltageSource("V1", "a", "0", dc(1.0)), Resistor("R1", "a", "0", 1.0),
+                          Resistor("R2", "x", "y", 1.0)]))
+    with pytest.raises(SceneError, match="coupling"):
+        Coupling("K1", "L1", "L2", 1.0)
+
+
+# -- controllers ------------------------------------------------------------------------------------------------
+def _switched_rc(machine, extra=()):
+    sm = SwitchModel("SWM", 1.0, 1e-9)
+    return Circuit([VoltageSource("V1", "s", "0", dc(10.0)), Switch("S1", "s", "c", sm),
+                    Resistor("R1", "c", "o", 100.0), Capacitor("C1", "o", "0", 1e-6), Switch("S2", "o", "0", sm),
+                    *extra], (machine,))
+
+
+def test_clock_switches_at_its_period_and_every_restart_is_consistent():
+    T, duty = 1e-3, 0.3
+    tr = simulate(_switched_rc(clock("clk", ("S1",), T, duty, switches_low=("S2",))), 5.5 * T, rtol=1e-8)
+    times = [t for t, _ in tr.switching_times("S1")]
+    expected = [0.0] + [x for k in range(6) for x in (k * T + duty * T, (k + 1) * T) if x < 5.5 * T]
+    assert times == pytest.approx(expected, abs=1e-15)
+    asm = tr.assembly
+    for k in np.nonzero(np.diff(tr.t) == 0.0)[0]:  # the samples after each switching instant
+        f = asm.rhs(tr.t[k + 1], tr.y[k + 1], tr.sw[k + 1])
+        assert np.max(np.abs(f[asm.algebraic_idx])) < 1e-12
+        diff = [i for i, d in enumerate(asm.layout.differential) if d]
+        assert np.array_equal(tr.y[k, diff], tr.y[k + 1, diff])  # states carried over unchanged
+
+
+def test_spice_switches_follow_their_control_with_hysteresis():
+    """S: on above VT + VH, off below VT - VH (ngspice's semantics); the control is a triangle 0-5-0 V."""
+    text = """
+    VC ctl 0 PWL(0 0 1m 5 2m 0)
+    RC ctl 0 1k
+    V1 s 0 DC 10
+    S1 s o ctl 0 SWC
+    R1 o 0 1k
+    .model SWC SW(RON=1 ROFF=1e9 VT=2.5 VH=0.5)
+    """
+    tr = simulate(parse_netlist(text), 2e-3, rtol=1e-9)
+    (t0, on0), (t1, on1), (t2, on2) = tr.switching_times("S1")
+    assert (on0, on1, on2) == (False, True, False)
+    assert t1 == pytest.approx(0.6e-3, rel=1e-9) and t2 == pytest.approx(2e-3 - 0.4e-3, rel=1e-9)
+
+
+def test_switched_diode_turns_off_at_its_current_zero():
+    """A half-wave rectifier: the diode conducts while the sine exceeds V_f and stops at its current zero."""
+    c = Circuit([VoltageSource("V1", "a", "0", Drive(waveform="sine", amplitude_V=10.0, frequency_Hz=50.0)),
+                 Diode("D1", "a", "b", SWITCHED), Resistor("R1", "b", "0", 100.0)])
+    tr = simulate(c, 0.03, rtol=1e-9)
+    times = [t for t, on in tr.switching_times("D1")]
+    w, Vf, Ron, Goff, R = 2 * math.pi * 50.0, 0.7, 0.5, 1e-6, 100.0
+    # on: the diode's own voltage (the source minus the divider G_off R) reaches V_f on the rising sine;
+    # off: its current (G_off v + (v - V_f)/R_on, with nothing across R) reaches zero on the falling sine
+    on_at = math.asin(Vf * (1.0 + Goff * R) / 10.0) / w
+    off_at = math.pi / w - math.asin(Vf / (1.0 + Goff * Ron) / 10.0) / w
+    assert times[1] == pytest.approx(on_at, rel=1e-9)
+    assert times[2] == pytest.approx(off_at, rel=1e-9)
+    assert len(times) == 5  # on and off in each of the two positive half periods (plus t = 0)
+
+
+# -- netlists -----------------------------------------------------------------------------------------------------
+NETLIST = """* every supported line
+.title zoo
+VIN in 0 DC 2.5k
+V2 p 0 PULSE(0 5 1u 10n 10n 2u 5u)
+V3 s 0 DC 0 AC 1 SIN(1 2 1k)
+I1 0 q PWL(0 0 1m 2m 2m 0) ; a triangle
+R1 in st 1k
+CST st 0 100n IC=2.5k
+S1 st x SWM
+D1 x st DF
+S2 x 0 SWM ON
+D2 0 x DX
+L1 x tab 10mH RSER=2.5
++ IC=1m
+L2 a 0 1m
+R2 a 0 1meg
+K1 L1 L2 0.5
+XDEA tab 0 dea
+SC q 0 p 0 SWC
+R3 q 0 1k
+WW s 0 V2 WM
+.model SWM SW(RON=0.5 ROFF=1g)
+.model SWC SW(RON=1 ROFF=1e12 VT=2.5 VH=0.1)
+.model WM CSW(RON=1 ROFF=1e9 IT=1m IH=0)
+.model DF D(VF=0.8 RON=0.2 GOFF=1n VSMOOTH=10m)
+.model DX D(IS=1e-14 N=1.5 RS=0.1)
+.end
+"""
+
+
+def test_netlist_round_trip():
+    first = parse_netlist(NETLIST)
+    text = format_netlist(first)
+    second = parse_netlist(text)
+    assert second.elements == first.elements and second.title == "zoo"
+    assert format_netlist(second) == text
+    L1 = first.element("L1")
+    assert (L1.inductance_H, L1.winding_resistance_ohm, L1.initial_A) == (10e-3, 2.5, 1e-3)
+    assert first.element("V2").drive.duty == pytest.approx((10e-9 + 2e-6) / 5e-6)
+    assert first.element("SC").control == ("v", "p", "0") and first.element("WW").control == ("i", "V2")
+
+
+@pytest.mark.parametrize("x", [1e-9, 2.2e-6, 2500.0, 0.0047, 1.0 / 3.0, 6.02e23, -15e3, 1.5e-12, 1e-20])
+def test_values_print_and_read_back_exactly(x):
+    assert parse_value(format_value(x)) == x
+
+
+def test_spice_suffixes_are_case_insensitive_and_units_ignored():
+    assert [parse_value(s) for s in ("1M", "1meg", "10uF", "1kOhm", "2.2n", "5")] == [1e-3, 1e6, 1e-5, 1e3, 2.2e-9, 5.0]
+
+
+@pytest.mark.parametrize("line, fragment", [
+    (".tran 1u 1m", "unsupported card .tran"),
+    ("Q1 c b e QMOD", "unsupported element letter Q"),
+    ("X1 a b opamp", "the actuator is the only subcircuit"),
+    ("D1 a 0 NOPE", "unknown model"),
+    ("V1 a 0 PULSE(0 1 0 1n 2n 1u 2u)", "tr = tf"),
+    ("V1 a 0 SIN(0 1 1k 1m)", "delay, damping and phase 0"),
+    ("R1 a 0 1x5", "not a number"),
+])
+def test_unsupported_lines_are_rejected_naming_the_line(line, fragment):
+    text = f"R9 a 0 1k\nV9 a 0 DC 1\n{line}\n"
+    with pytest.raises(SceneError) as err:
+        parse_netlist(text)
+    assert err.value.key == "circuit.netlist line 3" and err.value.value == line
+    assert fragment in str(err.value)
+
+
+def test_bad_model_parameter_names_the_line():
+    with pytest.raises(SceneError, match=r"line 2.*unsupported parameter BV"):
+        parse_netlist("D1 a 0 DM\n.model DM D(IS=1e-14 BV=100)\nR1 a 0 1\n")
+
+
+def test_pyspice_circuit_imports_as_the_same_elements():
+    from PySpice.Spice.Netlist import Circuit as PyCircuit
+    from PySpice.Unit import u_H, u_kOhm, u_nF, u_ns, u_us, u_V
+
+    c = PyCircuit("pyspice")
+    c.V("1", "sup", c.gnd, 10 @ u_V)
+    c.R("1", "sup", "out", 1 @ u_kOhm)
+    c.C("1", "out", c.gnd, 100 @ u_nF)
+    c.L("1", "out", "x", 1e-3 @ u_H)
+    c.L("2", "x", c.gnd, 2e-3 @ u_H)
+    c.CoupledInductor("1", "L1", "L2", 0.9)
+    c.model("DM", "D", IS=1e-14, N=1, RS=0.1)
+    c.D("1", "x", "out", model="DM")
+    c.PulseVoltageSource("2", "p", c.gnd, initial_value=0 @ u_V, pulsed_value=5 @ u_V, pulse_width=1 @ u_us,
+                         period=2 @ u_us, rise_time=1 @ u_ns, fall_time=1 @ u_ns)
+    c.SinusoidalVoltageSource("3", "s", c.gnd, amplitude=1 @ u_V, frequency=1e3)
+    c.PieceWiseLinearVoltageSource("4", "w", c.gnd, values=[(0, 0), (1e-3, 5)])
+    c.X("DEA", "dea", "out", c.gnd)
+    text = """V1 sup 0 10
+    R1 sup out 1k
+    C1 out 0 100n
+    L1 out x 1m
+    L2 x 0 2m
+    K1 L1 L2 0.9
+    D1 x out DM
+    V2 p 0 PULSE(0 5 0 1n 1n 1u 2u)
+    V3 s 0 SIN(0 1 1k)
+    V4 w 0 PWL(0 0 1m 5)
+    XDEA out 0 dea
+    .model DM D(IS=1e-14 N=1 RS=0.1)
+    """
+    imported = from_pyspice(c)
+    assert imported.elements == parse_netlist(text).elements and imported.title == "pyspice"
+
+
+@pytest.mark.parametrize("cls", [DissipativeBaseline, BuckBoost, Flyback])
+def test_presets_print_as_the_netlist_they_stand_for(cls):
+    p = cls()
+    circuit = p.circuit()
+    assert parse_netlist(p.netlist()).elements == circuit.elements
+    assert any(isinstance(el, ActuatorPort) for el in circuit.elements) and circuit.controllers
+
+
+def test_preset_by_name_with_plain_parameters():
+    p = preset("buck_boost", inductance_H=5e-3, reference={"waveform": "sine", "bias_V": 1000.0,
+                                                           "amplitude_V": 500.0, "frequency_Hz": 10.0})
+    assert p.circuit().element("L1").inductance_H == 5e-3 and p.reference.waveform == "sine"
+    with pytest.raises(SceneError, match="driver.inductanse_H"):
+        preset("buck_boost", inductanse_H=1.0)
+    with pytest.raises(SceneError, match="5 <= value <= 24"):
+        preset("flyback", supply_V=48.0)
+
+
+def test_transformer_data_give_the_coupled_inductances():
+    lp, ls, k = transformer("T", ("a", "b"), ("c", "d"), 10.0, 1e-3, 1e-5, 2e-3)
+    assert lp.inductance_H == pytest.approx(1.01e-3) and ls.inductance_H == pytest.approx(0.102)
+    # mutual inductance n L_m referred to the primary, leakage left over on each side
+    assert k.coupling * math.sqrt(lp.inductance_H * ls.inductance_H) == pytest.approx(10.0 * 1e-3)
+
+
+# -- ngspice ------------------------------------------------------------------------------------------------------
+def test_switched_rlc_agrees_with_ngspice_driven_by_the_logged_switching_times():
+    """A synchronous buck into an RC load in boundary conduction (S1 on to 0.5 A, S2 on to the current zero);
+    ngspice gets S1, S2 as S switches whose gates replay dynsim's switching log."""
+    from dynsim.spice.ngspice import run_ngspice
+
+    sm = SwitchModel("SWM", 0.05, 1e-9)
+    on = State("on", ("S1",), (Guard("off", "i(L1)", True, 0.5),))
+    off = State("off", ("S2",), (Guard("on", "i(L1)", False, 0.0),))
+    c = Circuit([VoltageSource("V1", "sup", "0", dc(10.0)), Switch("S1", "sup", "sw", sm), Switch("S2", "sw", "0", sm),
+                 Inductor("L1", "sw", "out", 1e-3, 1.0), Capacitor("C1", "out", "0", 10e-6), Resistor("R1", "out", "0", 20.0)],
+                (StateMachine("bcm", ("S1", "S2"), (on, off), "on"),))
+    t_end = 2e-3
+    grid = np.linspace(0.0, t_end, 2001)
+    tr = simulate(c, t_end, rtol=1e-9, output_times=grid)
+    assert tr.stats["transitions"] > 15
+    deck = to_ngspice(c, t_end, 10e-9, switch_log=tr.switch_log, options={"reltol": 1e-7, "abstol": 1e-12,
+                                                                         "vntol": 1e-9})
+    plot = run_ngspice(deck, timeout_s=300).plot("tran")
+    t_ng = plot["time"]
+    keep = np.diff(tr.t, prepend=-1.0) > 0  # one sample per time (dynsim logs both sides of a switching)
+    for name, vec in (("v(out)", "v(out)"), ("i(L1)", "i(l1)")):
+        ours = tr[name][keep]
+        theirs = np.interp(tr.t[keep], t_ng, plot[vec])
+        swing = np.ptp(ours)
+        assert np.max(np.abs(ours - theirs)) < 1e-3 * swing, name

@@ -337,7 +337,8 @@ class ActuatorPort(Element):
 def transformer(name: str, primary: tuple[str, str], secondary: tuple[str, str], turns_ratio: float,
                 magnetizing_H: float, leakage_primary_H: float, leakage_secondary_H: float = 0.0,
                 primary_resistance_ohm: float = 0.0, secondary_resistance_ohm: float = 0.0):
-    """Two coupled inductors ``{name}P``, ``{name}S`` and their coupling ``K{name}`` from a transformer's data.
+    """Two coupled inductors ``L{name}P``, ``L{name}S`` and their coupling ``K{name}`` from a transformer's data
+    (names that SPICE reads as inductors and a coupling).
 
     Parameters
     ----------
@@ -367,9 +368,9 @@ def transformer(name: str, primary: tuple[str, str], secondary: tuple[str, str],
     Lp = leakage_primary_H + magnetizing_H
     Ls = leakage_secondary_H + turns_ratio**2 * magnetizing_H
     k = turns_ratio * magnetizing_H / math.sqrt(Lp * Ls)
-    return (Inductor(f"{name}P", *primary, Lp, primary_resistance_ohm),
-            Inductor(f"{name}S", *secondary, Ls, secondary_resistance_ohm),
-            Coupling(f"K{name}", f"{name}P", f"{name}S", k))
+    return (Inductor(f"L{name}P", *primary, Lp, primary_resistance_ohm),
+            Inductor(f"L{name}S", *secondary, Ls, secondary_resistance_ohm),
+            Coupling(f"K{name}", f"L{name}P", f"L{name}S", k))
 
 
 ELEMENT_TYPES = (Resistor, Capacitor, Inductor, Coupling, VoltageSource, CurrentSource, Diode, Switch, ActuatorPort)

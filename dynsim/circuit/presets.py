@@ -140,7 +140,7 @@ class BuckBoost(Preset):
 
 @dataclass(frozen=True)
 class Flyback(Preset):
-    """Supply ``VIN`` (``in``) -> primary ``TP`` -> ``dp`` -> ``SP``/``DP`` to ground; secondary ``TS`` from ground
+    """Supply ``VIN`` (``in``) -> primary ``LTP`` -> ``dp`` -> ``SP``/``DP`` to ground; secondary ``LTS`` from ground
     (its dot) to ``ds`` -> ``SS``/``DS`` -> actuator at ``tab``. Snubbers ``RSNP``+``CSNP`` across ``SP`` and
     ``RSNS``+``CSNS`` across ``SS``. Charging senses the primary current up to ``peak_current_A`` and returns
     through the secondary; discharging senses the secondary down to ``-peak_current_A / turns_ratio`` and
@@ -192,8 +192,8 @@ class Flyback(Preset):
                Capacitor("CSNS", "sns", "tab", self.secondary_snubber_F),
                ActuatorPort("XDEA", "tab", "0"))
         ctl = bcm_follower("converter", "v(tab)", self.reference, self.band_V,
-                           "SP", "i(TP)", self.peak_current_A, "i(TS)",
-                           "SS", "i(TS)", self.peak_current_A / n, "i(TP)", charge_rectifier="SS",
+                           "SP", "i(LTP)", self.peak_current_A, "i(LTS)",
+                           "SS", "i(LTS)", self.peak_current_A / n, "i(LTP)", charge_rectifier="SS",
                            discharge_rectifier="SP", blanking_s=self.blanking_s)
         return Circuit(els, (ctl,), "bidirectional flyback")
 
