@@ -12,7 +12,7 @@ from dynsim.circuit import (ActuatorPort, Capacitor, Circuit, Coupling, CurrentS
 from dynsim.circuit.mna import KIND_NAMES, Assembly
 from dynsim.circuit.netlist import format_netlist, format_value, from_pyspice, parse_netlist, parse_value, to_ngspice
 from dynsim.circuit.presets import BuckBoost, DissipativeBaseline, Flyback, preset
-from dynsim.circuit.standalone import Scales, simulate
+from dynsim.circuit.standalone import simulate
 from dynsim.errors import SceneError
 from dynsim.scene import Drive
 

@@ -222,8 +222,8 @@ def bcm_follower(name: str, voltage: str, reference: Drive, band_V: float, charg
     the voltage leaves ``ref +- band_V``. For a buck-boost all four senses are the inductor current; for a
     flyback the pulses sense one winding and return through the other.
 
-    ``blanking_s`` > 0 ignores the sensed current for that long after each turn-on and the return current for
-    that long after each turn-off (states ``*_blank``): leading-edge blanking, as real peak-current
+    ``blanking_s`` > 0 ignores the sensed current and the voltage for that long after each turn-on and the
+    return current for that long after each turn-off (states ``*_blank``): leading-edge blanking, as real peak-current
     controllers do, because the circuit's capacitances (a flyback's snubbers, reflected) charge with a spike and
     the leakage inductance makes the return current ring through zero before it carries the energy. A
     threshold already passed when a state is entered is taken at once.
@@ -253,7 +253,7 @@ def bcm_follower(name: str, voltage: str, reference: Drive, band_V: float, charg
                                         Guard(on_entry, ret, not rising, 0.0, when=(cont,)),
                                         Guard("idle", ret, not rising, 0.0)))]
         if blank:
-            out += [State(f"{p}_on_blank", (switch,), (Guard(f"{p}_on", after_s=blanking_s), stop_v)),
+            out += [State(f"{p}_on_blank", (switch,), (Guard(f"{p}_on", after_s=blanking_s),)),
                     State(f"{p}_off_blank", rect, (Guard(f"{p}_off", after_s=blanking_s),))]
         return out, on_entry
 

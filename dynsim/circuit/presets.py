@@ -163,8 +163,8 @@ class Flyback(Preset):
     secondary_diode: DiodeModel = _HV_DIODE
     primary_snubber_ohm: float = 50.0
     primary_snubber_F: float = 0.5e-9
-    secondary_snubber_ohm: float = 20e3
-    secondary_snubber_F: float = 2e-12
+    secondary_snubber_ohm: float = 30e3
+    secondary_snubber_F: float = 1e-12
     blanking_s: float = 1e-6
 
     def __post_init__(self) -> None:

@@ -136,8 +136,8 @@ class Scales:
 
     @classmethod
     def estimate(cls, circuit: Circuit, actuator: FixedCapacitor | None, t_end: float) -> "Scales":
-        """From the circuit: the largest source or initial voltage; the current of that voltage across the
-        smallest resistor or characteristic impedance sqrt(L/C); the energy of the capacitors at it."""
+        """From the circuit: the largest source, initial or reference voltage; the current of that voltage across
+        the smallest resistor or characteristic impedance sqrt(L/C); the energy of the capacitors at it."""
         from ..blocks.drive import Waveform
 
         V = 1.0
@@ -152,6 +152,9 @@ class Scales:
                 L_min = min(L_min, el.inductance_H)
             elif isinstance(el, Resistor):
                 R_min = min(R_min, el.resistance_ohm)
+        for c in circuit.controllers:  # the voltage a controller makes the circuit follow
+            if getattr(c, "reference", None) is not None:
+                V = max(V, Waveform(c.reference).peak_abs_V(t_end))
         if actuator is not None:
             V, C_sum = max(V, abs(actuator.initial_V)), C_sum + actuator.capacitance_F
         Z = [R_min] if math.isfinite(R_min) else []
