@@ -72,7 +72,9 @@ def operating_point(system: DeaSystem, bias_V: float) -> np.ndarray:
                                  " per layer) so that a stable operating point exists")
             lam_hi = nxt
             step = min(step * 1.5, 0.05)
-        lam = brentq(lambda z: mech.voltage_squared(z) - target, system.lam0, lam_hi, xtol=1e-15, rtol=1e-14)
+        # a bias whose square is below the curve at rest (it underflows, or rounds to it) leaves the film there
+        lam = system.lam0 if lam_hi == system.lam0 else brentq(
+            lambda z: mech.voltage_squared(z) - target, system.lam0, lam_hi, xtol=1e-15, rtol=1e-14)
     y = np.zeros(system.n)
     y[system.iL] = lam - system.lam0
     y[system.sX] = lam - system.lam0

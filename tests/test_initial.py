@@ -219,3 +219,16 @@ def test_cli_exits_2_on_a_bad_start_and_writes_nothing(tmp_path):
                        capture_output=True, text=True, cwd=Path(__file__).parent.parent)
     assert p.returncode == 2 and "initial.stretch" in p.stderr
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_biased_equilibrium_at_a_vanishing_bias_is_the_rest_state():
+    """Found by the fuzzer: a bias whose square underflows (5.9e-184 V) made the root bracket empty (a
+    ValueError from brentq). The film stays at its rest stretch, uncharged to the last digit."""
+    from dynsim.linearize import operating_point
+    from dynsim.system import DeaSystem
+
+    sc = Scene.from_dict({"device": {"layer_thickness_m": 50e-6}, "elastomer": {"shear_modulus_Pa": 1e5},
+                          "analysis": {"kind": "transient"}})
+    system = DeaSystem.from_scene(sc)
+    y = operating_point(system, 5.9e-184)
+    assert y[system.iL] == 0.0 and np.all(np.abs(y[system.sU]) < 1e-180)

@@ -16,13 +16,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from dynsim import materials
 from dynsim.errors import DynsimError
 from dynsim.kinematics import MODES, gent_lock_stretch
 from dynsim.result import OUTPUTS
+from dynsim.errors import SceneError
+from dynsim.scene import _READ_ONLY_WHEN as READ_ONLY_WHEN
 from dynsim.scene import SECTIONS, Branch, Scene
 from dynsim.simulation import Simulation
 
@@ -211,6 +213,16 @@ def transient_scenes(draw) -> dict:
             ini["charge_C"] = draw(log_uniform(1e-12, 1e-8))
         if el["branches"] and draw(st.booleans()):
             ini["viscous_stretches"] = [draw(st.floats(1.0, 1.2)) for _ in el["branches"]]
+    # keys the drawn selections do not read are contradictions (scene._READ_ONLY_WHEN): leave them out
+    for target, selector, readers in READ_ONLY_WHEN:
+        sel_section, sel_key = selector.split(".")
+        if sel_section == "analysis" or data[sel_section].get(sel_key) in readers:
+            continue
+        section, _, key = target.partition(".")
+        if key:
+            data[section].pop(key, None)
+        elif data[sel_section].get(sel_key) is not None:
+            data[section] = {}
     # keep the film well inside its lock so that most draws run (the lock event is the stress suite's)
     mode = MODES[data["device"]["mode"]]
     lock = gent_lock_stretch(el.get("lock_Jm", math.inf), mode)
@@ -239,6 +251,9 @@ def _run(scene: Scene, output_times=None):
 def test_random_valid_scenes_run_or_raise_a_dynsim_error(data):
     try:
         scene = Scene.from_dict(data)
+    except SceneError:
+        assume(False)  # the generator drew an invalid combination; hypothesis fails the test if it mostly does
+    try:
         r, outs, ledger = _run(scene)
     except DynsimError:
         return  # a clear, typed refusal or solver failure is an allowed outcome; anything else fails the test
