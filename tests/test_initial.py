@@ -222,13 +222,19 @@ def test_cli_exits_2_on_a_bad_start_and_writes_nothing(tmp_path):
 
 
 def test_a_biased_equilibrium_at_a_vanishing_bias_is_the_rest_state():
-    """Found by the fuzzer: a bias whose square underflows (5.9e-184 V) made the root bracket empty (a
-    ValueError from brentq). The film stays at its rest stretch, uncharged to the last digit."""
+    """Found by the fuzzer: a bias whose square underflows (5.9e-184 V) on a loaded film made the root bracket
+    empty (a ValueError from brentq). The film stays at its rest stretch, uncharged to the last digit."""
     from dynsim.linearize import operating_point
     from dynsim.system import DeaSystem
 
-    sc = Scene.from_dict({"device": {"layer_thickness_m": 50e-6}, "elastomer": {"shear_modulus_Pa": 1e5},
-                          "analysis": {"kind": "transient"}})
+    sc = Scene.from_dict({
+        "device": {"mode": "pure_shear", "layers": 7, "layer_thickness_m": 1.2060073574827498e-05,
+                   "length_m": 0.013292654252866406, "width_m": 0.010750577347496832},
+        "elastomer": {"shear_modulus_Pa": 679541.5475367074, "lock_Jm": 26.487173659227725,
+                      "relative_permittivity": 5.783407506141232},
+        "load": {"dead_load_N": 0.030839777786278305, "true_stress_Pa": 4985.642708257939,
+                 "spring_N_per_m": 2.319580180711993, "spring_rest_stretch": 1.198105815285154},
+        "analysis": {"kind": "transient"}})
     system = DeaSystem.from_scene(sc)
-    y = operating_point(system, 5.9e-184)
+    y = operating_point(system, 5.858001507009749e-184)
     assert y[system.iL] == 0.0 and np.all(np.abs(y[system.sU]) < 1e-180)
