@@ -389,3 +389,64 @@ def test_switched_rlc_agrees_with_ngspice_driven_by_the_logged_switching_times()
         theirs = np.interp(tr.t[keep], t_ng, plot[vec])
         swing = np.ptp(ours)
         assert np.max(np.abs(ours - theirs)) < 1e-3 * swing, name
+
+
+@pytest.mark.parametrize("model", [DROP, SWITCHED], ids=["smooth", "switched"])
+def test_rectifier_with_each_forward_drop_diode_agrees_with_ngspice(model):
+    """A bridge-less half-wave rectifier into RC: ngspice gets the diode as a B source of the same law."""
+    from dynsim.spice.ngspice import run_ngspice
+
+    c = Circuit([VoltageSource("V1", "a", "0", Drive(waveform="sine", amplitude_V=10.0, frequency_Hz=1e3)),
+                 Diode("D1", "a", "b", model), Resistor("R1", "b", "o", 5.0), Capacitor("C1", "o", "0", 20e-6),
+                 Resistor("R2", "o", "0", 200.0)])
+    t_end = 3e-3
+    grid = np.linspace(0.0, t_end, 601)
+    tr = simulate(c, t_end, rtol=1e-9, output_times=grid)
+    plot = run_ngspice(to_ngspice(c, t_end, 50e-9, options={"reltol": 1e-7, "abstol": 1e-12, "vntol": 1e-9}),
+                       timeout_s=300).plot("tran")
+    keep = np.diff(tr.t, prepend=-1.0) > 0
+    ours = tr["v(o)"][keep]
+    theirs = np.interp(tr.t[keep], plot["time"], plot["v(o)"])
+    assert np.max(np.abs(ours - theirs)) < 1e-3 * np.ptp(ours)
+
+
+# -- presets in a full actuation cycle ------------------------------------------------------------------------------
+def _actuation_cycle(p, source):
+    """(peak voltage, charging efficiency, recovery efficiency, ledger) of one reference period on a 1 nF
+    stand-in: charging = stored at the peak / drawn until then, recovery = returned after it / stored."""
+    tr = simulate(p.circuit(), 1.0 / p.reference.frequency_Hz, actuator=FixedCapacitor(1e-9, 100.0), rtol=1e-6)
+    v = tr["v_C(XDEA)"]
+    k = int(np.argmax(v))
+    before, after = tr.ledger(0, k), tr.ledger(k, -1)
+    if source in before.delivered:
+        drawn, returned = before.delivered[source], -after.delivered[source]
+    else:  # a storage capacitor
+        drawn = before.stored_initial[source] - before.stored_final[source]
+        returned = after.stored_final[source] - after.stored_initial[source]
+    stored = 0.5e-9 * v[k] ** 2
+    return v[k], stored / drawn, returned / stored, tr
+
+
+def test_buck_boost_recovery_rises_with_the_inductor_quality_factor():
+    from dynsim.circuit.presets import trapezoid
+
+    rec = {}
+    for R in (1.0, 100.0):
+        peak, charging, recovery, tr = _actuation_cycle(
+            BuckBoost(winding_resistance_ohm=R, reference=trapezoid(1000.0, 100.0, 2e-3)), "CST")
+        assert 1000.0 - 2 * 50.0 < peak < 1000.0 + 50.0  # within the band of the reference's plateau
+        assert 0.5 < charging < 1.0 and 0.5 < recovery < 1.0
+        assert tr["v_C(XDEA)"][-1] < 0.05 * peak  # the charge came back
+        rec[R] = recovery
+    assert rec[1.0] > rec[100.0]
+
+
+def test_flyback_charges_and_returns_the_charge_in_a_physical_band():
+    from dynsim.circuit.presets import trapezoid
+
+    peak, charging, recovery, tr = _actuation_cycle(Flyback(reference=trapezoid(1000.0, 100.0, 2e-3)), "VIN")
+    assert 1000.0 - 2 * 20.0 < peak < 1000.0 + 20.0
+    assert 0.3 < charging < 1.0 and 0.3 < recovery < 1.0
+    led = tr.ledger()
+    assert abs(led.residual) < 1e-3 * (led.total_dissipated + 0.5e-9 * peak**2)  # at rtol 1e-6
+    assert tr.stats["transitions"] > 200

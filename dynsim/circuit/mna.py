@@ -228,7 +228,7 @@ def rows(y, src, sw, E, par, gmem, gamma, node_rows, f):
 
 @njit(cache=True)
 def jacobian(y, src, sw, E, par, gmem, gamma, vals):
-    """df/dy at the pattern entries (element by element, in the order of :meth:`Assembly.pattern`)."""
+    """df/dy at the pattern entries (element by element, in the order of ``Assembly.pat_rows``/``pat_cols``)."""
     for e in range(E.shape[0]):
         k, a, b, jb = E[e, C_KIND], E[e, C_A], E[e, C_B], E[e, C_JB]
         p = par[e]

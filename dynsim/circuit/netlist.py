@@ -460,7 +460,8 @@ def to_ngspice(circuit: Circuit, t_end_s: float, max_step_s: float, actuator=Non
     start at their initial values).
 
     What ngspice lacks is written in its terms: an inductor's ``RSER`` as a resistor to a node
-    ``<name>_w``; the forward-drop diode as a B source of the same smoothed characteristic; a switch that a
+    ``<name>_w``; the forward-drop diode as a B source of the same characteristic (the quadratic blend, or
+    ``max()`` for a switched diode, whose knee ngspice handles by its own step control); a switch that a
     dynsim controller drives as an S switch whose gate ``g_<name>`` replays ``switch_log`` (``{switch:
     [(time_s, on), ...]}``, e.g. :attr:`Transient.switch_log`) with edges of ``gate_edge_s`` centred on the logged
     instants (without a log the gate holds the initial state); the actuator port as its fixed-capacitor model
@@ -484,9 +485,13 @@ def to_ngspice(circuit: Circuit, t_end_s: float, max_step_s: float, actuator=Non
         elif isinstance(el, Diode) and el.model.kind == "drop":
             m = el.model
             v = f"v({el.a},{el.b})" if el.b != GROUND else f"v({el.a})"
-            x = f"(({v})-({f(m.forward_V)}))/{f(m.smoothing_V)}"
-            out.append(f"B{el.name} {el.a} {el.b} I={f(m.off_conductance_S)}*({v})+{f(m.smoothing_V / m.on_resistance_ohm)}"
-                       f"*(max({x},0)+ln(1+exp(-abs({x}))))")
+            u = f"(({v})-({f(m.forward_V)}))"
+            if m.switched:  # the knee without its event: the same characteristic
+                blend = f"max({u},0)"
+            else:
+                w = f(m.smoothing_V)
+                blend = f"(({u}<-{w})?0:(({u}>{w})?{u}:({u}+{w})*({u}+{w})/(4*{w})))"
+            out.append(f"B{el.name} {el.a} {el.b} I={f(m.off_conductance_S)}*({v})+{blend}/{f(m.on_resistance_ohm)}")
         elif isinstance(el, Switch) and not el.control:
             gate = f"g_{el.name.lower()}"
             m = el.model
