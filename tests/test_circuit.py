@@ -369,12 +369,8 @@ def test_switched_rlc_agrees_with_ngspice_driven_by_the_logged_switching_times()
     ngspice gets S1, S2 as S switches whose gates replay dynsim's switching log."""
     from dynsim.spice.ngspice import run_ngspice
 
-    sm = SwitchModel("SWM", 0.05, 1e-9)
-    on = State("on", ("S1",), (Guard("off", "i(L1)", True, 0.5),))
-    off = State("off", ("S2",), (Guard("on", "i(L1)", False, 0.0),))
-    c = Circuit([VoltageSource("V1", "sup", "0", dc(10.0)), Switch("S1", "sup", "sw", sm), Switch("S2", "sw", "0", sm),
-                 Inductor("L1", "sw", "out", 1e-3, 1.0), Capacitor("C1", "out", "0", 10e-6), Resistor("R1", "out", "0", 20.0)],
-                (StateMachine("bcm", ("S1", "S2"), (on, off), "on"),))
+    els, bcm = _bcm_buck()
+    c = Circuit(els, (bcm,))
     t_end = 2e-3
     grid = np.linspace(0.0, t_end, 2001)
     tr = simulate(c, t_end, rtol=1e-9, output_times=grid)
@@ -450,3 +446,47 @@ def test_flyback_charges_and_returns_the_charge_in_a_physical_band():
     led = tr.ledger()
     assert abs(led.residual) < 1e-3 * (led.total_dissipated + 0.5e-9 * peak**2)  # at rtol 1e-6
     assert tr.stats["transitions"] > 200
+
+
+def _bcm_buck():
+    sm = SwitchModel("SWM", 0.05, 1e-9)
+    on = State("on", ("S1",), (Guard("off", "i(L1)", True, 0.5),))
+    off = State("off", ("S2",), (Guard("on", "i(L1)", False, 0.0),))
+    els = [VoltageSource("V1", "sup", "0", dc(10.0)), Switch("S1", "sup", "sw", sm), Switch("S2", "sw", "0", sm),
+           Inductor("L1", "sw", "out", 1e-3, 1.0), Capacitor("C1", "out", "0", 10e-6), Resistor("R1", "out", "0", 20.0)]
+    return els, StateMachine("bcm", ("S1", "S2"), (on, off), "on")
+
+
+def test_replaying_the_switching_log_reproduces_the_run():
+    """Schedules built from the logged instants drive the same circuit to the same waveforms: the log is a
+    complete record of the controller (what the ngspice replay relies on)."""
+    from dynsim.circuit import schedule
+
+    els, bcm = _bcm_buck()
+    grid = np.linspace(0.0, 1e-3, 501)
+    live = simulate(Circuit(els, (bcm,)), 1e-3, rtol=1e-9, output_times=grid)
+    replay_machines = []
+    for name in ("S1", "S2"):
+        log = live.switching_times(name)
+        replay_machines.append(schedule(f"replay_{name}", name, [t for t, _ in log[1:]], initial_on=log[0][1]))
+    replay = simulate(Circuit(els, tuple(replay_machines)), 1e-3, rtol=1e-9, output_times=grid)
+    a, b = (np.interp(grid, tr.t, tr["i(L1)"]) for tr in (live, replay))
+    assert np.max(np.abs(a - b)) < 1e-6 * np.ptp(a)
+
+
+def test_hysteresis_follower_keeps_the_voltage_in_its_band():
+    """Bang-bang charging and discharging through resistors keeps v within [ref - band, ref] + one step."""
+    from dynsim.circuit import hysteresis_follower
+
+    sm = SwitchModel("SWM", 1.0, 1e-12)
+    ref = Drive(waveform="sine", bias_V=50.0, amplitude_V=20.0, frequency_Hz=50.0)
+    follow = hysteresis_follower("follow", "v(o)", ref, 2.0, charge=("SC",), discharge=("SD",))
+    c = Circuit([VoltageSource("V1", "s", "0", dc(100.0)), Switch("SC", "s", "c", sm), Resistor("RC", "c", "o", 100.0),
+                 Capacitor("C1", "o", "0", 1e-6), Switch("SD", "o", "d", sm), Resistor("RD", "d", "0", 100.0)],
+                (follow,))
+    grid = np.linspace(0.0, 0.04, 4001)
+    tr = simulate(c, 0.04, rtol=1e-8, output_times=grid)
+    settled = tr.t > 5e-3
+    err = tr["v(o)"][settled] - np.array([50.0 + 20.0 * math.sin(2 * math.pi * 50.0 * t) for t in tr.t[settled]])
+    assert np.max(np.abs(err)) < 2.0 + 0.5  # the band plus the reference's motion within one RC
+    assert tr.stats["transitions"] > 50
