@@ -408,19 +408,15 @@ def test_rectifier_with_each_forward_drop_diode_agrees_with_ngspice(model):
 
 # -- presets in a full actuation cycle ------------------------------------------------------------------------------
 def _actuation_cycle(p, source):
-    """(peak voltage, charging efficiency, recovery efficiency, ledger) of one reference period on a 1 nF
+    """(peak voltage, charging efficiency, recovery efficiency, run) of one reference period on a 1 nF
     stand-in: charging = stored at the peak / drawn until then, recovery = returned after it / stored."""
+    from dynsim.circuit.standalone import actuation_cycle
+
     tr = simulate(p.circuit(), 1.0 / p.reference.frequency_Hz, actuator=FixedCapacitor(1e-9, 100.0), rtol=1e-6)
+    e = actuation_cycle(tr, source)
     v = tr["v_C(XDEA)"]
-    k = int(np.argmax(v))
-    before, after = tr.ledger(0, k), tr.ledger(k, -1)
-    if source in before.delivered:
-        drawn, returned = before.delivered[source], -after.delivered[source]
-    else:  # a storage capacitor
-        drawn = before.stored_initial[source] - before.stored_final[source]
-        returned = after.stored_final[source] - after.stored_initial[source]
-    stored = 0.5e-9 * v[k] ** 2
-    return v[k], stored / drawn, returned / stored, tr
+    assert e.stored_J == pytest.approx(0.5e-9 * np.max(v) ** 2, rel=1e-12)
+    return np.max(v), e.charging_efficiency, e.recovery_efficiency, tr
 
 
 def test_buck_boost_recovery_rises_with_the_inductor_quality_factor():

@@ -127,6 +127,48 @@ class Transient:
 
 
 @dataclass(frozen=True)
+class CycleEnergies:
+    """One actuation cycle split at the load's peak stored energy (the start of the discharge) [J]:
+    ``drawn`` from the source until then, ``stored`` in the load at the peak, ``returned`` to the source
+    after it (a voltage source's negative delivery, or a storage capacitor's gain)."""
+
+    drawn_J: float
+    stored_J: float
+    returned_J: float
+    peak_time_s: float
+
+    @property
+    def charging_efficiency(self) -> float:
+        return self.stored_J / self.drawn_J
+
+    @property
+    def recovery_efficiency(self) -> float:
+        return self.returned_J / self.stored_J
+
+    @property
+    def round_trip_efficiency(self) -> float:
+        return self.returned_J / self.drawn_J
+
+
+def actuation_cycle(tr: "Transient", source: str, load: str = "XDEA") -> CycleEnergies:
+    """The :class:`CycleEnergies` of a run that charges ``load`` (a capacitor or the actuator stand-in) from
+    ``source`` (a source element, or a storage capacitor) and discharges it back."""
+    asm = tr.assembly
+    stored = np.array([asm.stored_energy(y)[load] for y in tr.y])
+    k = int(np.argmax(stored))
+    before, after = tr.ledger(0, k), tr.ledger(k, -1)
+    if source in before.delivered:
+        drawn, returned = before.delivered[source], -after.delivered[source]
+    elif source in before.stored_initial:
+        drawn = before.stored_initial[source] - before.stored_final[source]
+        returned = after.stored_final[source] - after.stored_initial[source]
+    else:
+        raise SceneError("source", source, "a source or storage capacitor of the circuit: "
+                         + ", ".join([*before.delivered, *before.stored_initial]))
+    return CycleEnergies(float(drawn), float(stored[k]), float(returned), float(tr.t[k]))
+
+
+@dataclass(frozen=True)
 class Scales:
     """Magnitudes that set IDA's absolute tolerances (``atol = rtol * scale`` per unit) [V, A, J]."""
 
