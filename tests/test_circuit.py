@@ -369,12 +369,8 @@ def test_switched_rlc_agrees_with_ngspice_driven_by_the_logged_switching_times()
     ngspice gets S1, S2 as S switches whose gates replay dynsim's switching log."""
     from dynsim.spice.ngspice import run_ngspice
 
-    sm = SwitchModel("SWM", 0.05, 1e-9)
-    on = State("on", ("S1",), (Guard("off", "i(L1)", True, 0.5),))
-    off = State("off", ("S2",), (Guard("on", "i(L1)", False, 0.0),))
-    c = Circuit([VoltageSource("V1", "sup", "0", dc(10.0)), Switch("S1", "sup", "sw", sm), Switch("S2", "sw", "0", sm),
-                 Inductor("L1", "sw", "out", 1e-3, 1.0), Capacitor("C1", "out", "0", 10e-6), Resistor("R1", "out", "0", 20.0)],
-                (StateMachine("bcm", ("S1", "S2"), (on, off), "on"),))
+    els, bcm = _bcm_buck()
+    c = Circuit(els, (bcm,))
     t_end = 2e-3
     grid = np.linspace(0.0, t_end, 2001)
     tr = simulate(c, t_end, rtol=1e-9, output_times=grid)
@@ -389,3 +385,104 @@ def test_switched_rlc_agrees_with_ngspice_driven_by_the_logged_switching_times()
         theirs = np.interp(tr.t[keep], t_ng, plot[vec])
         swing = np.ptp(ours)
         assert np.max(np.abs(ours - theirs)) < 1e-3 * swing, name
+
+
+@pytest.mark.parametrize("model", [DROP, SWITCHED], ids=["smooth", "switched"])
+def test_rectifier_with_each_forward_drop_diode_agrees_with_ngspice(model):
+    """A bridge-less half-wave rectifier into RC: ngspice gets the diode as a B source of the same law."""
+    from dynsim.spice.ngspice import run_ngspice
+
+    c = Circuit([VoltageSource("V1", "a", "0", Drive(waveform="sine", amplitude_V=10.0, frequency_Hz=1e3)),
+                 Diode("D1", "a", "b", model), Resistor("R1", "b", "o", 5.0), Capacitor("C1", "o", "0", 20e-6),
+                 Resistor("R2", "o", "0", 200.0)])
+    t_end = 3e-3
+    grid = np.linspace(0.0, t_end, 601)
+    tr = simulate(c, t_end, rtol=1e-9, output_times=grid)
+    plot = run_ngspice(to_ngspice(c, t_end, 50e-9, options={"reltol": 1e-7, "abstol": 1e-12, "vntol": 1e-9}),
+                       timeout_s=300).plot("tran")
+    keep = np.diff(tr.t, prepend=-1.0) > 0
+    ours = tr["v(o)"][keep]
+    theirs = np.interp(tr.t[keep], plot["time"], plot["v(o)"])
+    assert np.max(np.abs(ours - theirs)) < 1e-3 * np.ptp(ours)
+
+
+# -- presets in a full actuation cycle ------------------------------------------------------------------------------
+def _actuation_cycle(p, source):
+    """(peak voltage, charging efficiency, recovery efficiency, run) of one reference period on a 1 nF
+    stand-in: charging = stored at the peak / drawn until then, recovery = returned after it / stored."""
+    from dynsim.circuit.standalone import actuation_cycle
+
+    tr = simulate(p.circuit(), 1.0 / p.reference.frequency_Hz, actuator=FixedCapacitor(1e-9, 100.0), rtol=1e-6)
+    e = actuation_cycle(tr, source)
+    v = tr["v_C(XDEA)"]
+    assert e.stored_J == pytest.approx(0.5e-9 * np.max(v) ** 2, rel=1e-12)
+    return np.max(v), e.charging_efficiency, e.recovery_efficiency, tr
+
+
+def test_buck_boost_recovery_rises_with_the_inductor_quality_factor():
+    from dynsim.circuit.presets import trapezoid
+
+    rec = {}
+    for R in (1.0, 100.0):
+        peak, charging, recovery, tr = _actuation_cycle(
+            BuckBoost(winding_resistance_ohm=R, reference=trapezoid(1000.0, 100.0, 2e-3)), "CST")
+        assert 1000.0 - 2 * 50.0 < peak < 1000.0 + 50.0  # within the band of the reference's plateau
+        assert 0.5 < charging < 1.0 and 0.5 < recovery < 1.0
+        assert tr["v_C(XDEA)"][-1] < 0.05 * peak  # the charge came back
+        rec[R] = recovery
+    assert rec[1.0] > rec[100.0]
+
+
+def test_flyback_charges_and_returns_the_charge_in_a_physical_band():
+    from dynsim.circuit.presets import trapezoid
+
+    peak, charging, recovery, tr = _actuation_cycle(Flyback(reference=trapezoid(1000.0, 100.0, 2e-3)), "VIN")
+    assert 1000.0 - 2 * 20.0 < peak < 1000.0 + 20.0
+    assert 0.3 < charging < 1.0 and 0.3 < recovery < 1.0
+    led = tr.ledger()
+    assert abs(led.residual) < 1e-3 * (led.total_dissipated + 0.5e-9 * peak**2)  # at rtol 1e-6
+    assert tr.stats["transitions"] > 200
+
+
+def _bcm_buck():
+    sm = SwitchModel("SWM", 0.05, 1e-9)
+    on = State("on", ("S1",), (Guard("off", "i(L1)", True, 0.5),))
+    off = State("off", ("S2",), (Guard("on", "i(L1)", False, 0.0),))
+    els = [VoltageSource("V1", "sup", "0", dc(10.0)), Switch("S1", "sup", "sw", sm), Switch("S2", "sw", "0", sm),
+           Inductor("L1", "sw", "out", 1e-3, 1.0), Capacitor("C1", "out", "0", 10e-6), Resistor("R1", "out", "0", 20.0)]
+    return els, StateMachine("bcm", ("S1", "S2"), (on, off), "on")
+
+
+def test_replaying_the_switching_log_reproduces_the_run():
+    """Schedules built from the logged instants drive the same circuit to the same waveforms: the log is a
+    complete record of the controller (what the ngspice replay relies on)."""
+    from dynsim.circuit import schedule
+
+    els, bcm = _bcm_buck()
+    grid = np.linspace(0.0, 1e-3, 501)
+    live = simulate(Circuit(els, (bcm,)), 1e-3, rtol=1e-9, output_times=grid)
+    replay_machines = []
+    for name in ("S1", "S2"):
+        log = live.switching_times(name)
+        replay_machines.append(schedule(f"replay_{name}", name, [t for t, _ in log[1:]], initial_on=log[0][1]))
+    replay = simulate(Circuit(els, tuple(replay_machines)), 1e-3, rtol=1e-9, output_times=grid)
+    a, b = (np.interp(grid, tr.t, tr["i(L1)"]) for tr in (live, replay))
+    assert np.max(np.abs(a - b)) < 1e-6 * np.ptp(a)
+
+
+def test_hysteresis_follower_keeps_the_voltage_in_its_band():
+    """Bang-bang charging and discharging through resistors keeps v within [ref - band, ref] + one step."""
+    from dynsim.circuit import hysteresis_follower
+
+    sm = SwitchModel("SWM", 1.0, 1e-12)
+    ref = Drive(waveform="sine", bias_V=50.0, amplitude_V=20.0, frequency_Hz=50.0)
+    follow = hysteresis_follower("follow", "v(o)", ref, 2.0, charge=("SC",), discharge=("SD",))
+    c = Circuit([VoltageSource("V1", "s", "0", dc(100.0)), Switch("SC", "s", "c", sm), Resistor("RC", "c", "o", 100.0),
+                 Capacitor("C1", "o", "0", 1e-6), Switch("SD", "o", "d", sm), Resistor("RD", "d", "0", 100.0)],
+                (follow,))
+    grid = np.linspace(0.0, 0.04, 4001)
+    tr = simulate(c, 0.04, rtol=1e-8, output_times=grid)
+    settled = tr.t > 5e-3
+    err = tr["v(o)"][settled] - np.array([50.0 + 20.0 * math.sin(2 * math.pi * 50.0 * t) for t in tr.t[settled]])
+    assert np.max(np.abs(err)) < 2.0 + 0.5  # the band plus the reference's motion within one RC
+    assert tr.stats["transitions"] > 50
