@@ -40,8 +40,10 @@ def stretch_amplitude(point) -> float:
 def main(out: Path) -> None:
     import matplotlib.pyplot as plt
 
+    # uniform rows: the lock-in below projects on whole periods of equally spaced samples
     base = builtin.load("vhb_sine").replace(drive={"amplitude_V": AMPLITUDE_V},
-                                            initial={"kind": "biased_equilibrium"})
+                                            initial={"kind": "biased_equilibrium"},
+                                            analysis={"output_grid": "uniform"})
     f = np.geomspace(5.0, 1000.0, 12)
     periods = [max(PERIODS, int(np.ceil(SETTLE_S * x))) for x in f]
     grid = {"drive.frequency_Hz": Axis("drive.frequency_Hz", tuple(float(x) for x in f), "log"),
