@@ -73,6 +73,9 @@ def start_state(system, initial) -> np.ndarray:
             elif ini.charge_C is not None:
                 y[system.sU] = ini.charge_C / (system.N * system.C0)  # equal segments: uniform voltages
                 given["charge_C"] = (system.sU.start, float(y[system.sU.start]))
+    if system.circuit is not None:  # the circuit's capacitor voltages and inductor currents (IC=)
+        c = system.circuit
+        y[c.offset:c.offset + c.n] = c.initial_state()[c.offset:]
     y, converged = system.consistent(0.0, y)
     if not converged:
         raise SceneError("initial.kind", ini.kind, "a start that the algebraic rows can meet",

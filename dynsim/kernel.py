@@ -30,8 +30,12 @@ from numba import njit
  MU_A, JM_A, TP_RATIO, MU_P, S_DEAD, SIGMA_TRUE, K_SPRING_L0_FACE, LAM_SPRING,
  E_COEF, INERTIA, C_D, PRESCRIBED, HAS_INERTIA, DAMPED,
  LAW_PERC, R_SQ0, D_RATIO, T_EXP, MEMORY, AREA_DEP, K_LINE, SHARE0,
- R_S, I_LIM, LEDGER, VOLUME, IDEAL) = range(37)
-N_PARAMS = 37
+ R_S, I_LIM, LEDGER, VOLUME, IDEAL,
+ PORT_EXT, I_PORT, I_TAB, I_RET, PORT_SLOT) = range(42)
+N_PARAMS = 42
+# PORT_EXT: the actuator is a port of a drive circuit (dynsim.circuit): its current i0 = y[I_PORT] is an unknown,
+# its row ``v(tab) - v(ret) - v1 - r1 i0`` [V] is the line's (docs/circuits.md section 7); I_TAB, I_RET are the
+# node voltages' indices (-1: ground) and PORT_SLOT the first of the port row's six Jacobian slots
 
 # -- indices into the Jacobian slot array (-1: entry absent in this configuration) -------------------------
 (S_L_W, S_W_L, S_W_W, S_L_L) = range(4)
@@ -66,6 +70,9 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     P[R_S], P[I_LIM] = port.R_s, port.I_lim or 0.0
     P[LEDGER], P[VOLUME] = system.ledger, mech.volume
     P[IDEAL] = port.ideal
+    ext = getattr(system, "circuit", None) is not None
+    P[PORT_EXT] = ext
+    P[I_PORT], P[I_TAB], P[I_RET] = system.port_indices if ext else (-1, -1, -1)
     branches = np.array(system.branches, dtype=float).reshape(system.K, 3)
 
     slot = system._slot
@@ -77,6 +84,9 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     slots = np.concatenate([np.array(scalar, dtype=np.int64), mb._ix_F_U.astype(np.int64),
                             el._ix_U_L.astype(np.int64), el._ix_U_U.astype(np.int64),
                             el._ix_U_lo.astype(np.int64), el._ix_U_up.astype(np.int64)])
+    if ext:  # the port row's slots: f[0] / i0, f[port] / u_1, / lam, / i0, / v(tab), / v(ret)
+        P[PORT_SLOT] = len(slots)
+        slots = np.concatenate([slots, np.array(system.port_slots, dtype=np.int64)])
     return P, branches, slots
 
 
@@ -198,7 +208,11 @@ def _line_rows(P, y, lam, lam_max, vs, f):
         return 0.0, v1, 0.0, v1 * v1, 0.0
     R_line, _ = _line_resistance(P, lam, lam_max)
     r1 = P[SHARE0] * R_line
-    i0, _, _ = _port_current(P, vs, v1, r1)
+    if P[PORT_EXT] != 0.0:  # vs is the port voltage v(tab) - v(ret); the circuit's KCL takes i0
+        i0 = y[int(P[I_PORT])]
+        f[int(P[I_PORT])] = vs - v1 - r1 * i0
+    else:
+        i0, _, _ = _port_current(P, vs, v1, r1)
     inv_C0 = 1.0 / P[C0_SEG]
     g = N / R_line if N > 1 else 0.0  # conductance of links 2..N
     i_in, v_prev, sum_v2, d_el = i0, v1, v1 * v1, r1 * i0 * i0
@@ -226,8 +240,20 @@ def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
         vals[S[sUU]] = -a
         return v1 * v1, -v1 * v1 * dc / c, a
     R_line, dR_line = _line_resistance(P, lam, lam_max)
-    _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
     inv_C0 = 1.0 / P[C0_SEG]
+    if P[PORT_EXT] != 0.0:  # i0 is a state: the charge rows do not see v1 through it; the port row's entries
+        di_dv, di_dr = 0.0, 0.0
+        i0, ps = y[int(P[I_PORT])], int(P[PORT_SLOT])
+        vals[S[ps]] = inv_C0
+        vals[S[ps + 1]] = -a
+        vals[S[ps + 2]] = v1 * dc / c - i0 * P[SHARE0] * dR_line
+        vals[S[ps + 3]] = -P[SHARE0] * R_line
+        if P[I_TAB] >= 0:
+            vals[S[ps + 4]] = 1.0
+        if P[I_RET] >= 0:
+            vals[S[ps + 5]] = -1.0
+    else:
+        _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
     g = a * N / R_line if N > 1 else 0.0  # link conductance times dv/du (links 2..N)
     dv_prev = -v1 * dc / c
     dI_in = di_dv * dv_prev + di_dr * P[SHARE0] * dR_line
@@ -362,6 +388,13 @@ def _held_stretch_rate(P, B, y, lam, v1, vs_rate, f):
 
 
 # -- the assembled system -------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _port_voltage(P, y):
+    """v(tab) - v(ret) of a circuit's actuator port [V]."""
+    v = y[int(P[I_TAB])] if P[I_TAB] >= 0 else 0.0
+    return v - (y[int(P[I_RET])] if P[I_RET] >= 0 else 0.0)
+
+
 @njit(cache=True)
 def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
     """f(t, y) of ``M y' = f`` into ``f``: the rows of the line, the membrane and the ledger.
@@ -370,6 +403,8 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
     ``lam_p``, ``dlam_p`` prescribed stretch and rate (prescribed loads only); ``lam_max`` the electrode's
     remembered maximum stretch."""
     lam = y[int(P[I_L])] + P[LAM0]
+    if P[PORT_EXT] != 0.0:  # the circuit drives the port: its voltage takes the source's place (and ledger)
+        vs = _port_voltage(P, y)
     i0, v1, r1, sum_v2, d_el = _line_rows(P, y, lam, lam_max, vs, f)
     F, s_e, s_el, s_br, d_visc, w = _membrane_rows(P, B, y, lam, sum_v2, lam_p, f)
     if P[LEDGER] != 0.0 and P[IDEAL] != 0.0:

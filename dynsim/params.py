@@ -112,6 +112,10 @@ def _coerce(path: str, value: Any, spec: Spec, default: Any) -> Any:
         if not isinstance(value, str):
             raise SceneError(path, value, "a string" + (f"; {spec.describe()}" if spec.choices else ""))
         return value
+    if kind is dict:
+        if not isinstance(value, dict):
+            raise SceneError(path, value, "a table")
+        return value
     if kind is list:
         if isinstance(value, tuple):
             value = list(value)

@@ -22,7 +22,7 @@ OUTPUTS = {
     "thickness_stretch": "lambda3",
     "thickness_m": "current layer thickness H lambda3",
     "area_m2": "current electroded area A0 lambda1 lambda2",
-    "source_voltage_V": "open-circuit source voltage v_s(t)",
+    "source_voltage_V": "open-circuit source voltage v_s(t) (with a drive circuit: the port voltage)",
     "terminal_voltage_V": "voltage at the contact tab",
     "current_A": "terminal current into the actuator",
     "charge_C": "total charge on the electrodes",
@@ -104,8 +104,16 @@ class TransientResult:
         R_sq, dR_sq = sysm.sheet(lam, np.maximum(lam_max, lam))
         R_line = sysm.line.line_resistance(R_sq, dR_sq, lam)[0] * np.ones_like(lam)
         r1 = sysm.line.share[0] * R_line
-        vs = np.array([sysm.waveform(tj) for tj in t])
-        if Yp is not None and self.plan.current_output == "rate_of_charge":
+        if sysm.circuit is not None:  # the circuit drives the port: its voltage and current are states
+            from .simulation import kernel_port_voltage
+
+            vs = kernel_port_voltage(sysm, Y)
+            i0 = Y[:, sysm.port_indices[0]]
+        else:
+            vs = np.array([sysm.waveform(tj) for tj in t])
+        if sysm.circuit is not None:
+            pass
+        elif Yp is not None and self.plan.current_output == "rate_of_charge":
             i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
         else:
             i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
@@ -158,6 +166,8 @@ class TransientResult:
         else:
             lam0, lam1 = ends["stretch"]
             load_work = float(mech.load_potential(lam1) - mech.load_potential(lam0))
+        if sysm.circuit is not None:
+            return self._circuit_ledger(terms, d, load_work, ends)
         out = {
             "source_energy_J": float(terms["E_source"]),
             "electrostatic_change_J": d["electrostatic_energy_J"],
@@ -179,3 +189,60 @@ class TransientResult:
         out["residual_J"] = residual
         out["relative_residual"] = abs(residual) / scale
         return out
+
+    def _circuit_ledger(self, terms: dict, d: dict, load_work: float, ends: dict) -> dict:
+        """The balance of actuator and drive circuit together: the circuit's sources deliver what its elements
+        dissipate and store, and what the actuator's port takes (which the actuator's terms account for)."""
+        c = self.system.circuit
+        y0, y1 = self.solution.y[0], self.solution.y[-1]
+        delivered = {k: float(y1[i] - y0[i]) for k, i in c.energy_index.items()
+                     if c.layout.names[i - c.offset].startswith("E_delivered")}
+        dissipated = {k: float(y1[i] - y0[i]) for k, i in c.energy_index.items() if k not in delivered}
+        s0, s1 = c.stored_energy(y0), c.stored_energy(y1)
+        out = {
+            "source_energy_J": sum(delivered.values()),
+            "sources_J": delivered,
+            "circuit_stored_change_J": float(sum(s1.values()) - sum(s0.values())),
+            "circuit_dissipation_J": dissipated,
+            "electrostatic_change_J": d["electrostatic_energy_J"],
+            "elastic_change_J": d["elastic_energy_J"],
+            "kinetic_change_J": d["kinetic_energy_J"],
+            "electrode_dissipation_J": float(terms["D_electrode"]),
+            "port_mismatch_J": float(terms["D_source"]),  # (v_port - v1 - r1 i0) i0: zero on the port row
+            "viscous_dissipation_J": float(terms["D_viscous"]),
+            "damping_dissipation_J": float(terms["D_damping"]),
+            "work_on_load_J": load_work,
+        }
+        flat = [v for k, v in out.items() if k not in ("source_energy_J", "sources_J", "circuit_dissipation_J")]
+        sinks = sum(flat) + sum(dissipated.values())
+        residual = out["source_energy_J"] - sinks
+        stored0 = max(float(ends["electrostatic_energy_J"][0]), float(ends["kinetic_energy_J"][0]),
+                      float(sum(s0.values())))
+        moved = [abs(v) for v in flat] + [abs(v) for v in dissipated.values()] + [abs(v) for v in delivered.values()]
+        scale = max(max(moved, default=0.0), stored0, 1e-300)
+        out["residual_J"] = residual
+        out["relative_residual"] = abs(residual) / scale
+        return out
+
+    # -- the drive circuit -----------------------------------------------------------------------------------
+    def switch_states(self) -> np.ndarray:
+        """The switch vector at every row (the state after a switching at its instant), from the switch log."""
+        c = self.system.circuit
+        sw = np.tile(c.initial_switches(), (len(self.t), 1))
+        for name, log in self.solution.switch_log.items():
+            k = c.switch_index[name]
+            times = np.array([tt for tt, _ in log])
+            states = np.array([float(on) for _, on in log])
+            idx = np.searchsorted(times, self.t, side="right") - 1
+            sw[:, k] = np.where(idx >= 0, states[np.maximum(idx, 0)], sw[:, k])
+        return sw
+
+    def signal(self, spec: str) -> np.ndarray:
+        """A circuit signal at every row: ``"v(node)"``, ``"v(a,b)"`` [V] or ``"i(ELEMENT)"`` [A] (docs/circuits.md
+        section 4), e.g. ``result.signal("i(L1)")``."""
+        c = self.system.circuit
+        if c is None:
+            raise KeyError("signal() needs a drive circuit ([circuit] or [driver])")
+        fn = c.signal_function(spec)
+        sw = self.switch_states()
+        return np.array([fn(tj, yj, sj) for tj, yj, sj in zip(self.t, self.solution.y, sw)], float)

@@ -239,10 +239,34 @@ class Outputs:
     plots: bool = param(True, doc="write PNG plots")
 
 
+@dataclass
+class CircuitSection:
+    """A drive circuit in dynsim's SPICE subset, solved in the same DAE as the actuator (MODEL.md section 7,
+    docs/circuits.md). The actuator is the element ``X<name> <tab> <return> dea``."""
+
+    netlist: str = param("", kind=str, doc="the circuit's netlist (docs/circuits.md section 3); empty: no circuit")
+    controllers: list = param(factory=list, kind=list,
+                              doc="one table per controller: kind = clock | schedule | threshold | comparator | "
+                                  "hysteresis_follower | bcm_follower and that constructor's parameters "
+                                  "(docs/circuits.md section 4)")
+
+
+@dataclass
+class Driver:
+    """A drive-circuit preset (docs/circuits.md section 5): ``topology`` and its parameters, which expand to the
+    same element list a netlist gives."""
+
+    topology: str = param("", choices=("", "dissipative", "buck_boost", "flyback"),
+                          doc="the preset; empty: no preset")
+    parameters: dict = param(factory=dict, kind=dict,
+                             doc="the preset's parameters (also accepted as keys of [driver] itself); tables "
+                                 "for reference (a drive section) and the switch and diode models")
+
+
 SECTIONS: dict[str, type] = {
     "device": Device, "elastomer": Elastomer, "electrodes": Electrodes, "drive": Drive,
     "load": Load, "membrane": Membrane, "analysis": Analysis, "events": Events, "outputs": Outputs,
-    "initial": Initial,
+    "initial": Initial, "circuit": CircuitSection, "driver": Driver,
 }
 _NESTED = {"elastomer": {"branches": Branch}}
 _PRESETS = {"elastomer": materials.ELASTOMERS, "electrodes": materials.ELECTRODES}
@@ -264,6 +288,8 @@ class Scene:
     events: Events = field(default_factory=Events)
     outputs: Outputs = field(default_factory=Outputs)
     initial: Initial = field(default_factory=Initial)
+    circuit: CircuitSection = field(default_factory=CircuitSection)
+    driver: Driver = field(default_factory=Driver)
 
     def __post_init__(self) -> None:
         for key, cls in SECTIONS.items():
@@ -282,6 +308,27 @@ class Scene:
         self.elastomer.branches = branches
         _check_consistency(self)
         _check_initial(self)
+        _check_circuit(self)
+
+    def drive_circuit(self):
+        """The drive circuit (:class:`dynsim.circuit.elements.Circuit`) of ``[circuit]`` or ``[driver]``, or None
+        when the actuator is driven by the Thevenin source of ``[drive]``."""
+        if self.driver.topology:
+            from .circuit.presets import preset
+
+            return preset(self.driver.topology, **self.driver.parameters).circuit()
+        if self.circuit.netlist.strip():
+            from .circuit.controllers import from_table
+            from .circuit.elements import Circuit
+            from .circuit.netlist import parse_netlist
+
+            parsed = parse_netlist(self.circuit.netlist)
+            machines = tuple(from_table(t, f"circuit.controllers[{i}]")
+                             for i, t in enumerate(self.circuit.controllers))
+            return Circuit(parsed.elements, tuple(parsed.controllers) + machines, parsed.title)
+        if self.circuit.controllers:
+            raise SceneError("circuit.controllers", self.circuit.controllers, "[] without circuit.netlist")
+        return None
 
     # -- construction ---------------------------------------------------------------------------------------
     @classmethod
@@ -404,6 +451,8 @@ def _toml_value(key: str, v: Any) -> str:
         return _toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(key, x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table
+        return "{" + ", ".join(f"{k} = {_toml_value(f'{key}.{k}', x)}" for k, x in v.items() if x is not None) + "}"
     raise TypeError(f"scene key {key!r}: {type(v).__name__} has no TOML form")
 
 
@@ -423,6 +472,11 @@ def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
 
 def _build(key: str, data: Any) -> Any:
     cls = SECTIONS[key]
+    if key == "driver" and isinstance(data, dict):  # preset parameters may sit in [driver] itself
+        data = dict(data)
+        flat = {k: data.pop(k) for k in list(data) if k not in ("topology", "parameters")}
+        if flat:
+            data["parameters"] = {**data.get("parameters", {}), **flat}
     if isinstance(data, dict) and key in _PRESETS and data.get("preset") is not None:
         name = data["preset"]
         table = _PRESETS[key]
@@ -551,6 +605,9 @@ _READ_ONLY_WHEN: list[tuple[str, str, tuple[str, ...]]] = [
     ("load.times_s", "load.kind", ("prescribed",)),
     ("load.stretches", "load.kind", ("prescribed",)),
     ("outputs.quantities", "analysis.kind", ("transient",)),
+    # a switched drive circuit has no small-signal model yet: transients only
+    ("circuit", "analysis.kind", ("transient",)),
+    ("driver", "analysis.kind", ("transient",)),
 ]
 
 
@@ -589,6 +646,23 @@ def check_analysis_reads(s: Scene) -> None:
     waveform, a transient's quasi-static estimate)."""
     _check_read_keys(s, analysis=True)
 
+
+
+# -- the drive circuit ------------------------------------------------------------------------------------
+def _check_circuit(s: Scene) -> None:
+    """One way of driving the actuator: ``[circuit]`` or ``[driver]`` (then no ``[drive]`` keys), built now so
+    that a bad netlist line or preset parameter is a SceneError at load time."""
+    if s.driver.topology and (s.circuit.netlist.strip() or s.circuit.controllers):
+        raise SceneError("driver.topology", s.driver.topology, "'' when [circuit] gives the circuit (one of the two)")
+    if not s.driver.topology and s.driver.parameters:
+        raise SceneError("driver.parameters", s.driver.parameters, "{} without driver.topology")
+    if s.drive_circuit() is None:
+        return
+    for f in dataclasses.fields(Drive):
+        value, default = getattr(s.drive, f.name), _field_default(f)
+        if value != default:
+            raise SceneError(f"drive.{f.name}", value, f"its default {default!r} when a drive circuit drives the "
+                             "actuator ([circuit] or [driver]): the circuit's sources and controllers set the voltage")
 
 
 # -- the [initial] section --------------------------------------------------------------------------------

@@ -17,18 +17,35 @@ from .solve import integrate
 from .system import DeaSystem
 
 
+def kernel_port_voltage(system: DeaSystem, y: np.ndarray):
+    """v(tab) - v(ret) of a circuit's actuator port in state(s) ``y`` [V]."""
+    _, tab, ret = system.port_indices
+    y = np.asarray(y)
+    v = y[..., tab] if tab >= 0 else 0.0
+    return v - (y[..., ret] if ret >= 0 else 0.0)
+
+
 class Simulation:
     """Build the DAE of ``scene`` once; :meth:`run` integrates it with IDA."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, circuit=None):
         self.scene = scene
         self.plan = make_plan(scene)
         p = self.plan
-        self.system = DeaSystem(scene, p.segments, p.lumped, p.inertia, p.ledger)
+        self.system = DeaSystem(scene, p.segments, p.lumped, p.inertia, p.ledger, circuit=circuit)
         self.tolerances = p.tolerances(scene, self.system)
+        if self.system.circuit is not None:  # the circuit sets the scales, and the Newton matrix is dense
+            from .switched import circuit_tolerances
+
+            self.tolerances = circuit_tolerances(self.system, self.tolerances, scene.analysis.rtol,
+                                                 scene.analysis.t_end_s)
+            self.plan.storage = "dense"
+            self.plan.current_output = "port"
 
     def _terminal_voltage(self, t, y):
         s = self.system
+        if s.circuit is not None:
+            return float(kernel_port_voltage(s, y))
         lam, _, _, u = s._unpack(y)
         el = s._electrical(t, lam, u)
         return el["v"][0] + el["r1"] * el["I"][0]
@@ -50,7 +67,10 @@ class Simulation:
         t_end = a.t_end_s if t_end is None else t_end
         if output_times is None and a.output_grid == "uniform":
             output_times = np.linspace(0.0, t_end, a.output_points)
-        sol = integrate(self.system, t_end, self.tolerances, storage=self.plan.storage,
+        run = integrate
+        if self.system.circuit is not None:
+            from .switched import integrate_switched as run
+        sol = run(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
                         first_step=self.plan.first_step, voltage_of=self._terminal_voltage,

@@ -34,6 +34,7 @@ from numba import njit
 from sksundae.ida import IDA
 
 from . import kernel
+from .circuit import mna
 from .errors import SceneError, SolverError
 from .system import DeaSystem
 
@@ -88,7 +89,7 @@ class Solution:
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
     stopped_early: bool = False
-
+    switch_log: dict = field(default_factory=dict)  # {switch: [(time_s, on), ...]} of a drive circuit
 
 _EVENT_TEXT = {
     "gent_lock": "the film reached 99 % of its Gent lock (I1 - 3 = 0.99 Jm)",
@@ -265,16 +266,24 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     assert not system.ledger or system.sQ.stop == system.n  # the ledger comes last in the layout
     f0, f1, yh = np.empty(system.n), np.empty(system.n), np.empty(system.n)
 
+    circ = system.circuit
+    if circ is not None:  # the circuit's entries (dense: circuits are small, the port couples them to u_1)
+        assert dense, "a drive circuit needs dense storage"
+        c_vals = np.zeros(len(circ.pat_rows))
+        c_args = (circ.E, circ.par, circ.gmem, circ.gamma_flat, circ.pat_rows, circ.pat_cols, c_vals)
+
     def jac(t, y, yp, res, cj, JJ):
         if not ledger_rows:
             kernel.newton_matrix(t, y, waveform(t), electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
                                  JJ, dense)
-            return
-        inputs = system._time_inputs(t)  # (v_s, prescribed stretch and rate): a pwl or user drive costs us
-        kernel.newton_matrix(t, y, inputs[0], electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals, JJ,
-                             dense)
-        with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
-            _ledger_newton_entries(t, y, *inputs, electrode.lam_max, P, B, system.sQ.start, JJ, f0, f1, yh)
+        else:
+            inputs = system._time_inputs(t)  # (v_s, prescribed stretch and rate): a pwl or user drive costs us
+            kernel.newton_matrix(t, y, inputs[0], electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
+                                 JJ, dense)
+            with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
+                _ledger_newton_entries(t, y, *inputs, electrode.lam_max, P, B, system.sQ.start, JJ, f0, f1, yh)
+        if circ is not None:
+            mna.subtract_jacobian(y, circ.source_values(t), system.sw, *c_args, JJ)
 
     return jac, band
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel
+from .circuit import mna
 from .blocks.drive import SourcePort, Waveform
 from .blocks.electrode import ElectrodeLineBlock, LineGeometry, SheetResistance
 from .blocks.membrane import MembraneBlock
@@ -75,8 +76,11 @@ class Context:
 class DeaSystem:
     """The DAE of one scene. Build with :meth:`from_scene`; the plan fixes N, inertia and the ledger."""
 
-    def __init__(self, scene: Scene, segments: int, lumped: bool, inertia: bool, ledger: bool):
+    def __init__(self, scene: Scene, segments: int, lumped: bool, inertia: bool, ledger: bool,
+                 circuit=None):
         self.scene = scene
+        if circuit is None:
+            circuit = scene.drive_circuit()
         self.mech = mech = Mechanics.from_scene(scene)
         load = scene.load
         self.prescribed = load.kind in ("clamp", "prescribed")
@@ -104,7 +108,8 @@ class DeaSystem:
         self.waveform = Waveform(scene.drive)
         self.port = SourcePort(self.waveform, scene.drive.series_resistance_ohm, scene.drive.current_limit_A)
         # an ideal source on ideal electrodes imposes the film's voltage: the charge row is algebraic
-        self.ideal_source = self.port.ideal = self.port.R_s == 0.0 and self.sheet.R_sq0 == 0.0
+        self.ideal_source = self.port.ideal = (circuit is None and self.port.R_s == 0.0
+                                               and self.sheet.R_sq0 == 0.0)
         if self.ideal_source and self.port.I_lim is not None:
             raise SceneError("drive.current_limit_A", self.port.I_lim,
                              "omitted for an ideal source on ideal electrodes (series and sheet resistance 0): "
@@ -122,6 +127,19 @@ class DeaSystem:
         lay = self.layout = StateLayout()
         self.electrode.declare(lay)
         self.membrane.declare(lay)
+        # a drive circuit (docs/circuits.md section 7) after the mechanics; the actuator's ledger stays last
+        self.circuit = None
+        if circuit is not None:
+            from .circuit.mna import Assembly
+
+            self.circuit = asm = Assembly(circuit, None, offset=lay.size, ledger=ledger)
+            if asm.port is None:
+                raise SceneError("circuit.netlist", circuit.title or "(circuit)",
+                                 "a circuit with the actuator as an element: X<name> <tab> <return> dea")
+            for name, unit, diff in zip(asm.layout.names, asm.layout.units, asm.layout.differential):
+                lay.add(name, unit, diff)
+            self.sw = asm.initial_switches()  # the switch vector; a controller runtime drives it in place
+            self.port_indices = (asm.branch_index[asm.port.name], asm.node(asm.port.a), asm.node(asm.port.b))
         self.sQ = lay.add("energy", "J", True, len(LEDGER)) if ledger else slice(0, 0)
         self.sU, self.iL, self.iW, self.sX = self.electrode.sU, self.membrane.iL, self.membrane.iW, self.membrane.sX
         self.inertia, self.damped = self.membrane.inertia, self.membrane.damped
@@ -162,7 +180,7 @@ class DeaSystem:
         return lam, np.where(inside, slopes[k], 0.0)
 
     def breakpoints(self, t_end: float) -> list[float]:
-        pts = set(self.port.breakpoints(t_end))
+        pts = set(self.port.breakpoints(t_end) if self.circuit is None else self.circuit.breakpoints(t_end))
         if self.prescribed:
             pts |= {float(x) for x in self._lam_t if 0.0 < x < t_end}
         return sorted(pts)
@@ -268,16 +286,25 @@ class DeaSystem:
         """f(t, y) of ``M y' = f`` (compiled, :mod:`dynsim.kernel`)."""
         f = np.empty(self.n)
         kernel.rows(t, y, *self._time_inputs(t), self.lam_max, self._P, self._B, f)
+        if self.circuit is not None:
+            c = self.circuit
+            mna.rows(y, c.source_values(t), self.sw, c.E, c.par, c.gmem, c.gamma_flat, c.node_rows, f)
         return f
 
     def residual(self, t: float, y: np.ndarray, yp: np.ndarray, res: np.ndarray) -> None:
         """IDA's residual ``M yp - f(t, y)`` into ``res`` (compiled)."""
+        if self.circuit is not None:
+            c = self.circuit
+            kernel.rows(t, y, *self._time_inputs(t), self.lam_max, self._P, self._B, res)
+            mna.residual(y, yp, c.source_values(t), self.sw, c.E, c.par, c.gmem, c.gamma_flat, c.node_rows,
+                         self.mass, res)  # the circuit's rows, then M yp - f over every row
+            return
         kernel.residual(t, y, yp, self.mass, *self._time_inputs(t), self.lam_max, self._P, self._B, res)
 
     def residual_function(self):
         """:meth:`residual` as a closure over its constants: IDA calls it ~10^3-10^4 times per run and every
         attribute look-up is ~5 % of a call."""
-        if self.prescribed or (self.ideal_source and self.ledger):
+        if self.prescribed or (self.ideal_source and self.ledger) or self.circuit is not None:
             return self.residual
         res_k, mass, P, B, vs, el = kernel.residual, self.mass, self._P, self._B, self.waveform, self.electrode
 
@@ -306,6 +333,11 @@ class DeaSystem:
         """The fixed (row, col) list of the blocks' df/dy entries (ledger rows: diagonal only, via M)."""
         U = list(range(self.sU.start, self.sU.stop))
         entries = self.membrane.pattern(U) + self.electrode.pattern(self.iL)
+        if self.circuit is not None:  # the port row (kernel._line_jacobian) and its current into the line
+            ip, tab, ret = self.port_indices
+            port = [(U[0], ip), (ip, U[0]), (ip, self.iL), (ip, ip), (ip, tab), (ip, ret)]
+            self.port_slots = [len(entries) + k if -1 not in rc else -1 for k, rc in enumerate(port)]
+            entries += [rc if -1 not in rc else (ip, ip) for rc in port]  # absent ones: a zero duplicate
         self.pat_rows = np.array([r for r, _ in entries], dtype=np.intp)
         self.pat_cols = np.array([c for _, c in entries], dtype=np.intp)
         self._slot = {rc: k for k, rc in enumerate(entries)}
@@ -329,7 +361,13 @@ class DeaSystem:
     def jacobian_dense(self, t: float, y: np.ndarray) -> np.ndarray:
         """df/dy as a dense matrix (for tests and small systems)."""
         J = np.zeros((self.n, self.n))
-        J[self.pat_rows, self.pat_cols] = self.jac_values(t, y)
+        np.add.at(J, (self.pat_rows, self.pat_cols), self.jac_values(t, y))
+        if self.circuit is not None:
+            c = self.circuit
+            vals = np.zeros(len(c.pat_rows))
+            mna.jacobian(y, c.source_values(t), self.sw, c.E, c.par, c.gmem, c.gamma_flat, vals)
+            keep = (c.pat_rows >= 0) & (c.pat_cols >= 0)
+            np.add.at(J, (c.pat_rows[keep], c.pat_cols[keep]), vals[keep])
         return J
 
     # -- events -------------------------------------------------------------------------------------------

@@ -141,6 +141,12 @@ FUZZ: dict[str, dict] = {
         "quantities": st.lists(st.sampled_from(sorted(OUTPUTS)), max_size=4, unique=True),
         "plots": st.just(False),
     },
+    # the Thevenin drive above is what these properties fuzz; drive circuits have their own tests
+    # (tests/test_drive_circuits.py: closed forms, ledger across switching, 1000-cycle runs)
+    "circuit": {"netlist": "drive circuits: tests/test_drive_circuits.py",
+                "controllers": "drive circuits: tests/test_drive_circuits.py"},
+    "driver": {"topology": "drive circuits: tests/test_drive_circuits.py",
+               "parameters": "drive circuits: tests/test_drive_circuits.py"},
 }
 FUZZ_BRANCH = {
     "shear_modulus_Pa": log_uniform(1e3, 1e5),

@@ -457,3 +457,45 @@ class ControllerRuntime:
                 if not out.get(s) or out[s][-1][1] != val:
                     out.setdefault(s, []).append((tr.time_s, val))
         return out
+
+
+# -- controllers as scene data ([[circuit.controllers]]) ------------------------------------------------------
+CONSTRUCTORS = {"clock": clock, "schedule": schedule, "threshold": threshold, "comparator": comparator,
+                "hysteresis_follower": hysteresis_follower, "bcm_follower": bcm_follower}
+
+
+def from_table(table: dict, key: str) -> StateMachine:
+    """A controller from a scene table: ``kind`` names a constructor of this module, the other keys are its
+    parameters (``reference`` a drive table, tuples as lists). Errors name ``key`` and the parameter."""
+    import inspect
+
+    if not isinstance(table, dict):
+        raise SceneError(key, table, "a table with kind = " + " | ".join(CONSTRUCTORS))
+    table = dict(table)
+    kind = table.pop("kind", None)
+    if kind not in CONSTRUCTORS:
+        raise SceneError(f"{key}.kind", kind, "one of " + ", ".join(CONSTRUCTORS))
+    fn = CONSTRUCTORS[kind]
+    sig = inspect.signature(fn)
+    for name in table:
+        if name not in sig.parameters:
+            raise SceneError(f"{key}.{name}", table[name], f"a parameter of {kind}: " + ", ".join(sig.parameters))
+    missing = [n for n, p in sig.parameters.items() if p.default is inspect.Parameter.empty and n not in table]
+    if missing:
+        raise SceneError(f"{key}.{missing[0]}", None, f"a value: {kind} needs " + ", ".join(missing))
+    args = {}
+    for name, value in table.items():
+        if name == "reference":
+            from ..params import build_section, check_section
+
+            value = build_section(Drive, value, f"{key}.reference")
+            check_section(value, f"{key}.reference")
+        elif isinstance(value, list):
+            value = tuple(value)
+        args[name] = value
+    try:
+        return fn(**args)
+    except SceneError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise SceneError(key, table, f"valid {kind} parameters", str(exc)) from None

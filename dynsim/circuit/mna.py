@@ -264,10 +264,17 @@ def jacobian(y, src, sw, E, par, gmem, gamma, vals):
 @njit(cache=True)
 def newton_matrix(y, src, sw, E, par, gmem, gamma, prow, pcol, mass, cj, vals, JJ):
     """IDA's Newton matrix ``cj M - df/dy`` into the zeroed-here dense array ``JJ`` (duplicates add)."""
-    jacobian(y, src, sw, E, par, gmem, gamma, vals)
     JJ[:, :] = 0.0
     for i in range(JJ.shape[0]):
         JJ[i, i] = cj * mass[i]
+    subtract_jacobian(y, src, sw, E, par, gmem, gamma, prow, pcol, vals, JJ)
+
+
+@njit(cache=True)
+def subtract_jacobian(y, src, sw, E, par, gmem, gamma, prow, pcol, vals, JJ):
+    """``JJ -= df/dy`` of the circuit's rows at its pattern entries (ground entries skipped, duplicates add): the
+    circuit's part of a Newton matrix that the actuator's kernel has started (coupled use)."""
+    jacobian(y, src, sw, E, par, gmem, gamma, vals)
     for k in range(len(prow)):
         if prow[k] >= 0 and pcol[k] >= 0:
             JJ[prow[k], pcol[k]] -= vals[k]
