@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from . import plots, report
 from .provenance import provenance
 from .analysis.quasistatic import solve_quasistatic
@@ -76,6 +78,8 @@ def run_transient(scene: Scene, out: Path) -> dict:
     }
     if sim.system.ledger:
         summary["energy"] = result.ledger()
+    if sim.system.circuit is not None:
+        summary["files"] += _circuit_outputs(result, summary, out, scene.outputs.plots)
     if scene.outputs.plots:
         panels = {"stretch [-]": data["stretch"], "terminal voltage [V]": data["terminal_voltage_V"],
                   "current [A]": data["current_A"]}
@@ -89,6 +93,52 @@ def run_transient(scene: Scene, out: Path) -> dict:
         plots.save(fig, out / "timeseries.png")
         summary["files"].append("timeseries.png")
     return summary
+
+
+def _circuit_outputs(result, summary: dict, out: Path, plots_on: bool) -> list[str]:
+    """A drive circuit's rows (every node voltage and branch current, ``circuit.csv``), its switching log
+    (``switching.csv``), ``summary.json`` keys ``circuit`` and ``efficiency``, and the plots of issue 10."""
+    from . import efficiency_plots
+    from .efficiency import cycle_efficiencies, efficiency_summary
+
+    c = result.system.circuit
+    cols = {"time_s": result.t}
+    for k, (name, unit) in enumerate(zip(c.layout.names, c.layout.units)):
+        cols[f"{name}_{unit}"] = result.solution.y[:, c.offset + k]
+    report.write_csv(out / "circuit.csv", cols)
+    # one row per switching instant: every switch's state after it (1 on, 0 off)
+    sw_log = result.solution.switch_log
+    times = np.array(sorted({tt for ev in sw_log.values() for tt, _ in ev}))
+    table = {"time_s": times}
+    for name, ev in sw_log.items():
+        tt = np.array([x for x, _ in ev])
+        st = np.array([float(on) for _, on in ev])
+        table[f"{name}_on"] = st[np.maximum(np.searchsorted(tt, times, side="right") - 1, 0)]
+    report.write_csv(out / "switching.csv", table)
+    files = ["circuit.csv", "switching.csv"]
+    summary["circuit"] = {"title": c.circuit.title, "netlist": format_circuit(c.circuit),
+                          "transitions": result.stats.get("transitions", 0),
+                          "switchings": {k: sum(1 for _, on in v if on) for k, v in result.solution.switch_log.items()}}
+    if result.system.ledger:
+        eff = efficiency_summary(result)
+        summary["efficiency"] = eff
+        if plots_on:
+            cycles = cycle_efficiencies(result)
+            plots.save(efficiency_plots.plot_loops(result, cycles), out / "loops.png")
+            m = eff["mean"]
+            plots.save(efficiency_plots.plot_loss_breakdown(m["losses_J"], m["drawn_J"], m["returned_J"]),
+                       out / "losses.png")
+            files += ["loops.png", "losses.png"]
+    if plots_on:
+        plots.save(efficiency_plots.plot_switching(result), out / "switching.png")
+        files.append("switching.png")
+    return files
+
+
+def format_circuit(circuit) -> str:
+    from .circuit.netlist import format_netlist
+
+    return format_netlist(circuit)
 
 
 def _fr_columns(frs: dict) -> dict:
