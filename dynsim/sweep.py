@@ -152,6 +152,8 @@ def _check_key(key: str) -> tuple[str, str]:
     if section not in SECTIONS:
         raise unknown_key_error("", section if dot else key, [*SECTIONS, SEED])
     known = [f.name for f in dataclasses.fields(SECTIONS[section]) if not f.name.startswith("_")]
+    if section == "driver" and dot and name:  # a preset's parameter: checked when the point's scene is built
+        return section, name
     if not dot or name not in known:
         raise unknown_key_error(section, name, known)
     return section, name
