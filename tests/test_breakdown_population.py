@@ -139,8 +139,18 @@ def test_extension_reveals_the_same_poisson_process():
 
 
 def test_cleared_patches_isolate_the_spots_under_them():
-    """A segment half cleared: the spots revealed in it later are isolated with probability 1/2."""
+    """A segment half cleared: its spots, drawn already or revealed later, are isolated with probability 1/2;
+    the other segment's spots are untouched."""
     spec = BreakdownSpec(E0_V_per_m=100e6, beta=10.0, reference_area_m2=1e-4, max_spots=10**6)
+    drawn = draw_spots(spec, (1e-4, 1e-4), 220e6, seed=2)
+    first = drawn.weakest_intact()
+    seg = drawn.segment[first]
+    cleared = drawn.with_cleared(first, 0.5e-4)
+    rest = np.arange(drawn.state.size) != first
+    mine = cleared.state[rest & (drawn.segment == seg)]
+    assert mine.size > 2000 and set(np.unique(mine)) == {INTACT, ISOLATED}
+    assert abs(np.mean(mine == ISOLATED) - 0.5) < 4.0 * math.sqrt(0.25 / mine.size)
+    assert np.all(cleared.state[drawn.segment != seg] == INTACT)
     pop, i = draw_spots(spec, (1e-4,), 60e6, seed=1).reveal_weakest_intact()
     pop = pop.with_cleared(i, 0.5e-4)
     assert pop.state[i] == CLEARED and pop.active_area_m2[0] == pytest.approx(0.5e-4)
@@ -269,3 +279,22 @@ def test_breakdown_table_round_trips_and_refuses_a_population_too_large():
     with pytest.raises(SceneError) as err:  # Lambda(300 MV/m) on 1 m**2 is 6e8 spots
         draw_spots(SPEC, (1.0,), 300e6)
     assert err.value.key == "breakdown.max_spots"
+
+
+def test_weibull_plot_is_a_straight_line_of_slope_beta_and_leaves_pyplot_alone():
+    """On Weibull axes the before-sample lies on a line of slope beta (seed Fig. 8); the figure is returned,
+    not registered with pyplot."""
+    import matplotlib.pyplot as plt
+
+    from dynsim.breakdown.plots import weibull_plot
+
+    before = plt.get_fignums()
+    r = monte_carlo(SPEC, 1e-4, 500, 90e6, seed=8)
+    fig = weibull_plot(r, SPEC, 1e-4)
+    assert plt.get_fignums() == before
+    x, y = fig.axes[0].lines[0].get_data()
+    middle = slice(50, 450)  # median ranks are noisy in the tails
+    slope = np.polyfit(x[middle], y[middle], 1)[0]
+    assert abs(slope / SPEC.beta - 1.0) < 0.15
+    xa, _ = fig.axes[0].lines[1].get_data()
+    assert np.all(xa > math.log(90.0))  # survivors, in ln(E / (1 V/um))
