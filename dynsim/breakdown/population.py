@@ -132,7 +132,7 @@ def _seed_sequence(seed: int | Sequence[int]) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare populations field by field, not with ==
 class Population:
     """The weak spots of one device revealed up to ``cutoff_V_per_m``: plain data, carried from run to run.
 
