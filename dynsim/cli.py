@@ -117,6 +117,15 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--retry-failed", action="store_true",
                     help="run again points recorded as failed (default: keep their recorded error)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar (shown only on a terminal anyway)")
+    pl = sub.add_parser("plan", help="print the fidelity a transient scene runs at, with reasons and estimated errors",
+                        description="Print the plan of SCENE: each fidelity decision (electrode segments, inertia, "
+                                    "viscous branches, ledger, Jacobian, events) with its reason and estimated error "
+                                    "against the accuracy target. See docs/plan.md.")
+    pl.add_argument("scene", help=_SCENE_HELP)
+    pl.add_argument("--auto", action="store_true", help="the plan's own choices (analysis.fidelity = 'auto')")
+    pl.add_argument("--json", action="store_true", help="print the decisions as JSON")
+    pl.add_argument("--compare", action="store_true",
+                    help="also run the scene at its own fidelity and at the plan's; print times and measured errors")
     sub.add_parser("scenes", help="list the built-in example scenes",
                    description="List the built-in example scenes with their descriptions and file paths.")
     k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
@@ -198,6 +207,45 @@ def _cmd_netlist(args) -> int:
     if not status:
         print(f"dynsim: wrote {args.output}")
     return status
+
+
+def _cmd_plan(args) -> int:
+    import json
+    import warnings
+
+    from .fidelity import FidelityWarning
+    from .plan import compare_fidelity, make_plan, with_fidelity
+
+    def action(scene, source):
+        with warnings.catch_warnings(record=True) as caught:  # printed below, not as Python warnings
+            warnings.simplefilter("always", FidelityWarning)
+            plan = make_plan(with_fidelity(scene, "auto") if args.auto else scene)
+        out = plan.as_dict()
+        out["warnings"] = [str(w.message) for w in caught if issubclass(w.category, FidelityWarning)]
+        if args.compare:
+            cmp = compare_fidelity(scene)
+            cmp.pop("plan")
+            out["compare"] = cmp
+        return out
+
+    status, scene, out = _guarded(args, action, f"cannot plan {args.scene}")
+    if status:
+        return status
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return 0
+    print(f"dynsim: plan of {scene.name} (analysis.fidelity = {out['fidelity']})")
+    for d in out["decisions"]:
+        err = f"  [error {d['error']:.2g} of {d['error_of']}]" if d["error"] is not None else ""
+        print(f"  {d['what']:22s} {d['choice']:28s} {d['reason']}{err}")
+    for w in out["warnings"]:
+        print(f"  warning: {w}")
+    if "compare" in out:
+        c = out["compare"]
+        print(f"  measured: scene {c['wall_time_scene_s']:.3f} s, plan {c['wall_time_auto_s']:.3f} s "
+              f"({c['speed_up']:.1f}x); stretch error {c['stretch_error']:.2g} of its swing, current error "
+              f"{c['current_error']:.2g} of its peak")
+    return 0
 
 
 def _cmd_crosscheck(args) -> int:
@@ -347,6 +395,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _cmd_netlist(args)
             if args.command == "crosscheck":
                 return _cmd_crosscheck(args)
+            if args.command == "plan":
+                return _cmd_plan(args)
             if args.command == "sweep":
                 return _cmd_sweep(args)
             return _cmd_run(args)
