@@ -152,8 +152,7 @@ FIDELITIES = ("scene", "auto")
 
 
 def _fidelity_keys(scene: Scene) -> tuple[str, float]:
-    """``analysis.fidelity`` and ``analysis.fidelity_target`` (read with their defaults until scene.py
-    declares them): "scene" takes the scene's word and warns where it misses the target, "auto" applies the
+    """``analysis.fidelity`` and ``analysis.fidelity_target``: "scene" takes the scene's word and warns where it misses the target, "auto" applies the
     plan's choices."""
     a = scene.analysis
     mode = getattr(a, "fidelity", "scene")
@@ -432,12 +431,8 @@ def planned_system(scene: Scene, ledger: bool = False) -> DeaSystem:
 
 
 def with_fidelity(scene: Scene, fidelity: str) -> Scene:
-    """A copy of ``scene`` with ``analysis.fidelity`` set (until scene.py declares the key, an attribute)."""
-    import copy
-
-    s = copy.deepcopy(scene)
-    s.analysis.fidelity = fidelity
-    return s
+    """A copy of ``scene`` with ``analysis.fidelity`` set."""
+    return scene.replace(analysis={"fidelity": fidelity})
 
 
 def compare_fidelity(scene: Scene, points: int = 4001) -> dict:

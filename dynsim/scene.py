@@ -164,6 +164,12 @@ class Analysis:
                              doc="transient rows: IDA's accepted steps, thinned uniformly in step index (they "
                                  "resolve edges and ringing), or output_points uniform samples over t_end_s "
                                  "interpolated by IDA; the start, edges, events and the stop are rows in both")
+    fidelity: str = param("scene", choices=("scene", "auto"),
+                          doc="scene: the scene's segments, inertia and ledger, with a warning where they miss "
+                              "fidelity_target; auto: the plan chooses them from it (docs/plan.md)")
+    fidelity_target: float = param(1e-3, lo=0.0, hi=1.0, lo_open=True, hi_open=True,
+                                   doc="relative model error the plan's choices allow (current; the stretch a "
+                                       "tenth of it, of its swing)")
     memory_limit_bytes: float = param(2.0 * 2**30, unit="B", lo=1e6, hi=1e15,
                                       doc="refuse a run whose estimated memory exceeds this (transient: IDA's "
                                           "n x n Jacobian buffer, the rows, the breakpoints; quasistatic: the "

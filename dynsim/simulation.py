@@ -32,7 +32,8 @@ class Simulation:
         self.scene = scene
         self.plan = make_plan(scene)
         p = self.plan
-        self.system = DeaSystem(scene, p.segments, p.lumped, p.inertia, p.ledger, circuit=circuit)
+        # the plan's scene: the scene with the viscous branches the plan relaxed dropped (analysis.fidelity)
+        self.system = DeaSystem(p.scene, p.segments, p.lumped, p.inertia, p.ledger, circuit=circuit)
         self.tolerances = p.tolerances(scene, self.system)
         if self.system.circuit is not None:  # the circuit sets the scales, and the Newton matrix is dense
             from .switched import circuit_tolerances

@@ -115,6 +115,8 @@ FUZZ: dict[str, dict] = {
         "max_order": st.integers(1, 5),
         "max_step_s": st.just(0.0),
         "output_grid": st.sampled_from(["steps", "uniform"]),
+        "fidelity": st.just("scene"),  # tests/test_plan.py checks the plan's choices against full runs
+        "fidelity_target": "the plan's warnings and choices: tests/test_plan.py",
         "memory_limit_bytes": IGNORED,  # the stress tests and test_solve check the refusal
         "atol_stretch": maybe(log_uniform(1e-9, 1e-5), 3),
         "atol_voltage_V": maybe(log_uniform(1e-6, 1e-2), 3),
