@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from decimal import Decimal
 
 from ..errors import SceneError
@@ -439,6 +440,18 @@ def format_netlist(circuit: Circuit) -> str:
 
 
 # -- a runnable ngspice deck -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SubcktActuator:
+    """The actuator in an ngspice deck as an instance of a subcircuit with pins ``tab ret lam force`` (the one
+    :func:`dynsim.spice.export.subckt_text` writes): ``definition`` is its ``.subckt ... .ends`` text, written
+    once at the top of the deck; ``lam_node`` receives the stretch [1 V = 1], ``force_node`` is held at 0 N."""
+
+    subckt: str
+    definition: str
+    lam_node: str = "lam"
+    force_node: str = "force"
+
+
 def _gate_pwl(log: list[tuple[float, bool]], edge_s: float) -> str:
     """A 0/1 V gate through the logged switching instants: each edge spans ``t -+ edge_s/2``, so the gate
     crosses the switch threshold 0.5 V at the logged time."""
@@ -455,7 +468,8 @@ def _gate_pwl(log: list[tuple[float, bool]], edge_s: float) -> str:
 
 
 def to_ngspice(circuit: Circuit, t_end_s: float, max_step_s: float, actuator=None, switch_log: dict | None = None,
-               options: dict | None = None, gate_edge_s: float = 1e-10, probes: tuple = ()) -> str:
+               options: dict | None = None, gate_edge_s: float = 1e-10, probes: tuple = (),
+               gate_form: str = "switch") -> str:
     """A runnable ngspice deck of ``circuit`` with a ``.tran`` to ``t_end_s`` (``uic``: capacitors and inductors
     start at their initial values).
 
@@ -465,11 +479,27 @@ def to_ngspice(circuit: Circuit, t_end_s: float, max_step_s: float, actuator=Non
     dynsim controller drives as an S switch whose gate ``g_<name>`` replays ``switch_log`` (``{switch:
     [(time_s, on), ...]}``, e.g. :attr:`Transient.switch_log`) with edges of ``gate_edge_s`` centred on the logged
     instants (without a log the gate holds the initial state); the actuator port as its fixed-capacitor model
-    (``actuator``, a :class:`~dynsim.circuit.mna.FixedCapacitor`) behind its feed resistance. ``probes``:
-    extra ``.save`` vectors."""
+    (``actuator``, a :class:`~dynsim.circuit.mna.FixedCapacitor`) behind its feed resistance, or as an instance
+    of the actuator's subckt (``actuator``, a :class:`SubcktActuator`: the definition at the top, ``X<port> tab
+    ret lam force <subckt>``, the force pin at 0 V). ``probes``: extra ``.save`` vectors. ``gate_form``: a
+    replayed switch as an S switch that turns where its gate crosses 0.5 V (``"switch"``), or as a B source
+    whose conductance goes geometrically from ``G_off`` to ``1/R_on`` across each edge, ``G_off (G_on /
+    G_off)**v(gate)`` (``"conductance"``: no threshold for ngspice to locate; an S switch on a 1e-11 s edge
+    ended a coupled run with "Timestep too small" at its crossing, the B form ran it in 40 % of the time. A
+    linear ramp would not do: two complementary switches at half conductance short the supply through
+    each other, while geometric ramps cross at ``sqrt(G_on G_off)``)."""
+    if gate_form not in ("switch", "conductance"):
+        raise SceneError("gate_form", gate_form, "'switch' or 'conductance'")
     f = format_value
     log = switch_log or {}
     out = [f"* {circuit.title} (dynsim circuit as an ngspice deck)"]
+    if isinstance(actuator, SubcktActuator):
+        nodes = {n.lower() for el in circuit.elements for n in (getattr(el, "a", None), getattr(el, "b", None)) if n}
+        for pin in (actuator.lam_node, actuator.force_node):
+            if pin.lower() in nodes:
+                raise SceneError("circuit.netlist", pin, f"a circuit without a node named {pin!r} (the actuator's "
+                                                         "subckt pin of that name is a node of the deck)")
+        out.append(actuator.definition.rstrip("\n"))
     models: dict[str, str] = {}
     edges = {}
     for name, ev in log.items():
@@ -495,15 +525,23 @@ def to_ngspice(circuit: Circuit, t_end_s: float, max_step_s: float, actuator=Non
         elif isinstance(el, Switch) and not el.control:
             gate = f"g_{el.name.lower()}"
             m = el.model
-            gname = f"{m.name}_GATE"
-            out.append(f"{el.name} {el.a} {el.b} {gate} 0 {gname}")
             events = log.get(el.name, [(0.0, el.initial_on)])
             out.append(f"VG_{el.name} {gate} 0 {_gate_pwl(events, edges.get(el.name, gate_edge_s))}")
+            if gate_form == "conductance":  # G_off (G_on/G_off)**v(gate): no threshold, no switch state
+                v = f"v({el.a},{el.b})" if el.b != GROUND else f"v({el.a})"
+                decades = math.log(1.0 / (m.on_resistance_ohm * m.off_conductance_S))
+                out.append(f"B{el.name} {el.a} {el.b} I={v}*{f(m.off_conductance_S)}*exp({f(decades)}*v({gate}))")
+                continue
+            gname = f"{m.name}_GATE"
+            out.append(f"{el.name} {el.a} {el.b} {gate} 0 {gname}")
             roff = _inverse(m.off_conductance_S, lambda r: 1.0 / r, 1.0 / m.off_conductance_S)
             models[gname] = f".model {gname} SW(RON={f(m.on_resistance_ohm)} ROFF={f(roff)} VT=0.5 VH=0)"
+        elif isinstance(el, ActuatorPort) and isinstance(actuator, SubcktActuator):
+            out.append(f"{el.name} {el.a} {el.b} {actuator.lam_node} {actuator.force_node} {actuator.subckt}")
+            out.append(f"V{el.name}_FORCE {actuator.force_node} 0 DC 0")
         elif isinstance(el, ActuatorPort):
             if actuator is None:
-                raise SceneError("actuator", None, "a FixedCapacitor model of the actuator for the ngspice deck")
+                raise SceneError("actuator", None, "a FixedCapacitor or a SubcktActuator for the ngspice deck")
             c = f"{el.name.lower()}_c"
             ic = f" IC={f(actuator.initial_V)}" if actuator.initial_V else ""
             if actuator.feed_resistance_ohm > 0.0:
