@@ -26,7 +26,6 @@ import numpy as np
 
 from .circuit.elements import Capacitor, CurrentSource, VoltageSource
 from .errors import SceneError
-from .system import LEDGER
 
 
 @dataclass
@@ -119,7 +118,7 @@ def cycle_efficiencies(result, supply: str | None = None, period_s: float | None
     W_es = result["electrostatic_energy_J"]
     Y = result.solution.y
     q0 = sysm.sQ.start
-    terms = {name: Y[:, q0 + k] for k, name in enumerate(LEDGER)}
+    terms = {name: Y[:, q0 + k] for k, name in enumerate(sysm.ledger_names)}
     losses_idx = {k: i for k, i in c.energy_index.items() if not c.layout.names[i - c.offset].startswith("E_delivered")}
     lam = result["stretch"]
     mech = sysm.mech

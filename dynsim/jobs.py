@@ -49,7 +49,8 @@ def run_transient(scene: Scene, out: Path) -> dict:
     from .simulation import Simulation
 
     sim = Simulation(scene)
-    result = sim.run()
+    runs = sim.run_proof_test() if sim.system.breakdown is not None else None
+    result = runs[-1] if runs else sim.run()
     names = list(scene.outputs.quantities) or list(DEFAULT_TRANSIENT_OUTPUTS)
     if sim.system.prescribed and "reaction_force_N" not in names:
         names.append("reaction_force_N")
@@ -80,6 +81,8 @@ def run_transient(scene: Scene, out: Path) -> dict:
         summary["energy"] = result.ledger()
     if sim.system.circuit is not None:
         summary["files"] += _circuit_outputs(result, summary, out, scene.outputs.plots)
+    if runs:
+        summary["files"] += _breakdown_outputs(sim, runs, summary, out, scene.outputs.plots)
     if scene.outputs.plots:
         panels = {"stretch [-]": data["stretch"], "terminal voltage [V]": data["terminal_voltage_V"],
                   "current [A]": data["current_A"]}
@@ -132,6 +135,55 @@ def _circuit_outputs(result, summary: dict, out: Path, plots_on: bool) -> list[s
     if plots_on:
         plots.save(efficiency_plots.plot_switching(result), out / "switching.png")
         files.append("switching.png")
+    return files
+
+
+_SPIKE_COLUMNS = ("run", "time_s", "segment", "local_field_V_per_m", "peak_current_A", "charge_C", "energy_J",
+                  "cleared_area_m2", "opening_time_s", "hard")
+
+
+def _breakdown_outputs(sim, runs: list, summary: dict, out: Path, plots_on: bool) -> list[str]:
+    """Soft breakdown (issue 11): ``spikes.csv`` (one row per spike), ``summary.json`` key ``breakdown``, the
+    proof-test plot (seed Fig. 13) and, with ``breakdown.monte_carlo_devices``, the Monte Carlo of the proof
+    test with its Weibull plot."""
+    from .breakdown import plots as bd_plots
+    from .breakdown.proof import ClampedDevice, monte_carlo
+
+    spikes = [sp for r in runs for sp in r.solution.breakdown["spikes"]]
+    report.write_csv(out / "spikes.csv", {c: [float(sp[c]) for sp in spikes] for c in _SPIKE_COLUMNS})
+    files = ["spikes.csv"]
+    pop = runs[-1].solution.breakdown["population"]
+    area = float(np.sum(pop.segment_areas_m2))
+    spec = sim.system.breakdown
+    bd = {"runs": len(runs), "spikes_per_run": [len(r.solution.breakdown["spikes"]) for r in runs],
+          "hard_breakdown": any(sp["hard"] for sp in spikes),
+          "cleared_area_m2": float(np.sum(pop.cleared_area_m2)),
+          "capacitance_loss_fraction": float(np.sum(pop.cleared_area_m2)) / area,
+          "peak_current_A": max((sp["peak_current_A"] for sp in spikes), default=0.0),
+          "spike_energy_J": sum(sp["energy_J"] for sp in spikes),
+          "actuation_strain_per_run": [float(np.max(r["stretch"]) / r["stretch"][0] - 1.0) for r in runs],
+          "spots": pop.counts()}
+    if spec.monte_carlo_devices > 0:
+        E_p = spec.proof_field_V_per_m or max((float(np.max(np.abs(r.segment_voltages_V())) / (
+            sim.system.mech.H * np.min(sim.system.mech.mode.thickness_stretch(r["stretch"])))) for r in runs))
+        lam = float(sim.system.lam0)
+        dev = ClampedDevice(area, sim.system.N, sim.system.mech.H, sim.scene.elastomer.relative_permittivity,
+                            lam, sim.scene.electrodes.sheet_resistance_ohm_per_sq)
+        mc = monte_carlo(spec, area, spec.monte_carlo_devices, E_p, device=dev)
+        bd["monte_carlo"] = {"devices": spec.monte_carlo_devices, "proof_field_V_per_m": E_p,
+                             "yield": mc.yield_fraction,
+                             "median_breakdown_field_before_V_per_m": float(np.median(mc.breakdown_field_before_V_per_m)),
+                             "median_breakdown_field_after_V_per_m": float(np.median(mc.breakdown_field_after_V_per_m))
+                             if mc.breakdown_field_after_V_per_m.size else None,
+                             "mean_spikes": float(np.mean(mc.spikes))}
+        if plots_on:
+            fig = bd_plots.weibull_plot(mc, spec, area, sim.system.mech.H, lam)
+            fig.savefig(out / "weibull.png", dpi=120)
+            files.append("weibull.png")
+    summary["breakdown"] = bd
+    if plots_on:
+        bd_plots.plot_proof_runs(runs).savefig(out / "proof_test.png", dpi=120)
+        files.append("proof_test.png")
     return files
 
 

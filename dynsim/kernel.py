@@ -31,8 +31,13 @@ from numba import njit
  E_COEF, INERTIA, C_D, PRESCRIBED, HAS_INERTIA, DAMPED,
  LAW_PERC, R_SQ0, D_RATIO, T_EXP, MEMORY, AREA_DEP, K_LINE, SHARE0,
  R_S, I_LIM, LEDGER, VOLUME, IDEAL,
- PORT_EXT, I_PORT, I_TAB, I_RET, PORT_SLOT) = range(42)
-N_PARAMS = 42
+ PORT_EXT, I_PORT, I_TAB, I_RET, PORT_SLOT, I_BDQ) = range(43)
+N_PARAMS = 43
+# After the N_PARAMS scalars, two per-segment arrays (soft breakdown, MODEL.md section 8; dynsim.breakdown):
+# P[N_PARAMS + j] the conductance [S] of a channel across segment j (0: none), P[N_PARAMS + N + j] the
+# segment's active area fraction w_j (1: no electrode cleared). Segment j's capacitance is w_j C0 c/c0, its
+# voltage v_j = u_j a / w_j, its weight in the Maxwell stress w_j. I_BDQ: the first of the channels' energy
+# and charge quadratures (N each, after the ledger), or -1.
 # PORT_EXT: the actuator is a port of a drive circuit (dynsim.circuit): its current i0 = y[I_PORT] is an unknown,
 # its row ``v(tab) - v(ret) - v1 - r1 i0`` [V] is the line's (docs/circuits.md section 7); I_TAB, I_RET are the
 # node voltages' indices (-1: ground) and PORT_SLOT the first of the port row's six Jacobian slots
@@ -48,7 +53,8 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     marks an entry that the configuration does not have; the kernel never writes those."""
     mech, sheet, line, port, mb = system.mech, system.sheet, system.line, system.port, system.membrane
     m = mech.mode.multiplicity
-    P = np.zeros(N_PARAMS)
+    P = np.zeros(N_PARAMS + 2 * system.N)
+    P[N_PARAMS + system.N:] = 1.0  # every segment fully electroded
     P[M_MULT] = m
     P[LAM0], P[C0_FACTOR], P[C0_SEG], P[N_SEG] = system.lam0, system.c0, system.C0, system.N
     P[I_L] = system.iL
@@ -73,6 +79,8 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ext = getattr(system, "circuit", None) is not None
     P[PORT_EXT] = ext
     P[I_PORT], P[I_TAB], P[I_RET] = system.port_indices if ext else (-1, -1, -1)
+    bd = getattr(system, "sB", None)
+    P[I_BDQ] = bd.start if bd is not None and bd.stop > bd.start else -1
     branches = np.array(system.branches, dtype=float).reshape(system.K, 3)
 
     slot = system._slot
@@ -198,14 +206,20 @@ def _line_resistance(P, lam, lam_max):
 
 @njit(cache=True)
 def _line_rows(P, y, lam, lam_max, vs, f):
-    """Charge balances of the segments into f[0:N]; returns (i0, v1, r1, sum v_j**2, electrode dissipation).
-    An ideal port writes its constraint ``v_s - v1`` instead and returns i0 = 0 (``rows`` computes it)."""
+    """Charge balances of the segments into f[0:N] (and the breakdown channels' quadratures); returns
+    (i0, v1, r1, sum w_j v_j**2, electrode dissipation, channel dissipation). An ideal port writes its
+    constraint ``v_s - v1`` instead and returns i0 = 0 (``rows`` computes it)."""
     N = int(P[N_SEG])
     a = P[C0_FACTOR] / _cap(P[M_MULT], lam)
-    v1 = y[0] * a
+    G0, W0 = N_PARAMS, N_PARAMS + N  # the segments' channel conductances and active area fractions
+    v1 = y[0] * a / P[W0]
+    q = int(P[I_BDQ])
     if P[IDEAL] != 0.0:
         f[0] = vs - v1
-        return 0.0, v1, 0.0, v1 * v1, 0.0
+        d_bd = P[G0] * v1 * v1
+        if q >= 0:
+            f[q], f[q + 1] = d_bd, P[G0] * v1
+        return 0.0, v1, 0.0, P[W0] * v1 * v1, 0.0, d_bd
     R_line, _ = _line_resistance(P, lam, lam_max)
     r1 = P[SHARE0] * R_line
     if P[PORT_EXT] != 0.0:  # vs is the port voltage v(tab) - v(ret); the circuit's KCL takes i0
@@ -215,37 +229,45 @@ def _line_rows(P, y, lam, lam_max, vs, f):
         i0, _, _ = _port_current(P, vs, v1, r1)
     inv_C0 = 1.0 / P[C0_SEG]
     g = N / R_line if N > 1 else 0.0  # conductance of links 2..N
-    i_in, v_prev, sum_v2, d_el = i0, v1, v1 * v1, r1 * i0 * i0
-    for j in range(N - 1):
-        v_next = y[j + 1] * a
-        i_out = (v_prev - v_next) * g
-        f[j] = (i_in - i_out) * inv_C0
-        d_el += i_out * i_out / g
+    i_in, v_prev, sum_v2, d_el, d_bd = i0, v1, P[W0] * v1 * v1, r1 * i0 * i0, 0.0
+    for j in range(N):
+        i_out, v_next = 0.0, 0.0
+        if j < N - 1:
+            v_next = y[j + 1] * a / P[W0 + j + 1]
+            i_out = (v_prev - v_next) * g
+            d_el += i_out * i_out / g
+            sum_v2 += P[W0 + j + 1] * v_next * v_next
+        i_ch = P[G0 + j] * v_prev  # a breakdown channel across the film drains the segment
+        f[j] = (i_in - i_out - i_ch) * inv_C0
+        d_bd += i_ch * v_prev
+        if q >= 0:
+            f[q + j], f[q + N + j] = i_ch * v_prev, i_ch
         i_in, v_prev = i_out, v_next
-        sum_v2 += v_next * v_next
-    f[N - 1] = i_in * inv_C0
-    return i0, v1, r1, sum_v2, d_el
+    return i0, v1, r1, sum_v2, d_el, d_bd
 
 
 @njit(cache=True)
 def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
-    """The line's entries (d/du, d/dlam of the charge balances); returns (sum v**2, sum v dv/dlam, dv/du)."""
+    """The line's entries (d/du, d/dlam of the charge balances); returns (sum w v**2, sum w v dv/dlam, dv/du
+    of a full segment)."""
     N, m = int(P[N_SEG]), P[M_MULT]
     c, dc = _cap(m, lam), _dcap(m, lam)
     a = P[C0_FACTOR] / c
-    v1 = y[0] * a
+    G0, W0 = N_PARAMS, N_PARAMS + N
+    a1 = a / P[W0]
+    v1 = y[0] * a1
     _, _, _, _, sUL, sUU, sUlo, sUup = _slot_offsets(int(P[K_BR]), N)
-    if P[IDEAL] != 0.0:  # d/dlam and d/du of v_s - u a(lam), one segment
+    if P[IDEAL] != 0.0:  # d/dlam and d/du of v_s - u a(lam) / w, one segment
         vals[S[sUL]] = v1 * dc / c
-        vals[S[sUU]] = -a
-        return v1 * v1, -v1 * v1 * dc / c, a
+        vals[S[sUU]] = -a1
+        return P[W0] * v1 * v1, -P[W0] * v1 * v1 * dc / c, a
     R_line, dR_line = _line_resistance(P, lam, lam_max)
     inv_C0 = 1.0 / P[C0_SEG]
     if P[PORT_EXT] != 0.0:  # i0 is a state: the charge rows do not see v1 through it; the port row's entries
         di_dv, di_dr = 0.0, 0.0
         i0, ps = y[int(P[I_PORT])], int(P[PORT_SLOT])
         vals[S[ps]] = inv_C0
-        vals[S[ps + 1]] = -a
+        vals[S[ps + 1]] = -a1
         vals[S[ps + 2]] = v1 * dc / c - i0 * P[SHARE0] * dR_line
         vals[S[ps + 3]] = -P[SHARE0] * R_line
         if P[I_TAB] >= 0:
@@ -254,29 +276,30 @@ def _line_jacobian(P, y, lam, lam_max, vs, S, vals):
             vals[S[ps + 5]] = -1.0
     else:
         _, di_dv, di_dr = _port_current(P, vs, v1, P[SHARE0] * R_line)
-    g = a * N / R_line if N > 1 else 0.0  # link conductance times dv/du (links 2..N)
     dv_prev = -v1 * dc / c
     dI_in = di_dv * dv_prev + di_dr * P[SHARE0] * dR_line
-    v_prev = v1
-    sum_v2, sum_v_dv = v1 * v1, v1 * dv_prev
+    v_prev, a_prev, a_j = v1, 0.0, a1
+    sum_v2, sum_v_dv = P[W0] * v1 * v1, P[W0] * v1 * dv_prev
     for j in range(N):
-        dI_out, v_next, dv_next = 0.0, 0.0, 0.0
+        dI_out, v_next, dv_next, a_next = 0.0, 0.0, 0.0, 0.0
         if j < N - 1:
-            v_next = y[j + 1] * a
+            a_next = a / P[W0 + j + 1]
+            v_next = y[j + 1] * a_next
             dv_next = -v_next * dc / c
             I_out = (v_prev - v_next) * N / R_line
             dI_out = (dv_prev - dv_next) * N / R_line - I_out * dR_line / R_line
-        vals[S[sUL + j]] = (dI_in - dI_out) * inv_C0
-        d_in = di_dv * a if j == 0 else -g
-        d_out = g if j < N - 1 else 0.0
-        vals[S[sUU + j]] = (d_in - d_out) * inv_C0
+        g_ch = P[G0 + j]
+        vals[S[sUL + j]] = (dI_in - dI_out - g_ch * dv_prev) * inv_C0
+        d_in = di_dv * a_j if j == 0 else -(a_j * N / R_line)
+        d_out = a_j * N / R_line if j < N - 1 else 0.0
+        vals[S[sUU + j]] = (d_in - d_out - g_ch * a_j) * inv_C0
         if j > 0:
-            vals[S[sUlo + j - 1]] = g * inv_C0
+            vals[S[sUlo + j - 1]] = a_prev * N / R_line * inv_C0
         if j < N - 1:
-            vals[S[sUup + j]] = g * inv_C0
-            v_prev, dv_prev, dI_in = v_next, dv_next, dI_out
-            sum_v2 += v_next * v_next
-            sum_v_dv += v_next * dv_next
+            vals[S[sUup + j]] = a_next * N / R_line * inv_C0
+            sum_v2 += P[W0 + j + 1] * v_next * v_next
+            sum_v_dv += P[W0 + j + 1] * v_next * dv_next
+        v_prev, dv_prev, dI_in, a_prev, a_j = v_next, dv_next, dI_out, a_j, a_next
     return sum_v2, sum_v_dv, a
 
 
@@ -357,8 +380,8 @@ def _membrane_jacobian(P, B, y, lam, sum_v2, sum_v_dv, a, S, vals):
     if prescribed:
         vals[S[S_L_L]] = -1.0
         return
-    for j in range(N):
-        vals[S[s_FU + j]] = 2.0 * e * (y[j] * a) * a / N * scale
+    for j in range(N):  # d s_e / d u_j = 2 e w_j v_j dv_j/du_j / N, with v_j = u_j a / w_j
+        vals[S[s_FU + j]] = 2.0 * e * (y[j] * a / P[N_PARAMS + N + j]) * a / N * scale
     if P[HAS_INERTIA] != 0.0:
         vals[S[S_L_W]] = 1.0
         vals[S[S_W_L]] = dF_dlam * scale
@@ -405,7 +428,7 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
     lam = y[int(P[I_L])] + P[LAM0]
     if P[PORT_EXT] != 0.0:  # the circuit drives the port: its voltage takes the source's place (and ledger)
         vs = _port_voltage(P, y)
-    i0, v1, r1, sum_v2, d_el = _line_rows(P, y, lam, lam_max, vs, f)
+    i0, v1, r1, sum_v2, d_el, d_bd = _line_rows(P, y, lam, lam_max, vs, f)
     F, s_e, s_el, s_br, d_visc, w = _membrane_rows(P, B, y, lam, sum_v2, lam_p, f)
     if P[LEDGER] != 0.0 and P[IDEAL] != 0.0:
         # the ideal port's current: d(C(lam) v_s)/dt with the stretch rate of the membrane's row
@@ -417,6 +440,7 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
         else:
             lam_rate = _held_stretch_rate(P, B, y, lam, v1, vs_rate, f)
         i0 = P[N_SEG] * P[C0_SEG] * (_dcap(m, lam) * lam_rate * vs + _cap(m, lam) * vs_rate) / P[C0_FACTOR]
+        i0 = i0 * P[N_PARAMS + 1] + P[N_PARAMS] * v1  # (N = 1) the active area's charging, a channel's current
     if P[LEDGER] != 0.0:  # section 9: the rates of the energy quadratures (system.LEDGER order)
         q = int(P[I_Q])
         mV = P[M_MULT] * P[VOLUME]
@@ -432,6 +456,8 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
         else:
             f[q + 4] = 0.0
         f[q + 5] = -mV * (s_el + s_br - s_e) * dlam_p if prescribed else 0.0
+        if P[I_BDQ] >= 0:  # the breakdown channels' dissipation (system.ledger_names)
+            f[q + 6] = d_bd
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .solve import Solution
-from .system import LEDGER, DeaSystem
+from .system import DeaSystem
 
 #: Output name -> description. Units are in the names.
 OUTPUTS = {
@@ -74,7 +74,15 @@ class TransientResult:
         the tab. ``v_j = u_j c(lam0) / c(lam)`` (docs/model.md G)."""
         sysm = self.system
         lam = self.solution.y[:, sysm.iL] + sysm.lam0
-        return self.solution.y[:, sysm.sU] * (sysm.c0 / sysm.mech.mode.cap(lam))[:, None]
+        return self.solution.y[:, sysm.sU] * (sysm.c0 / sysm.mech.mode.cap(lam))[:, None] / self.active_fractions()
+
+    def active_fractions(self) -> np.ndarray:
+        """Each segment's electroded fraction at every row, shape (times, N) (1 without breakdown clearing:
+        MODEL.md section 8; a row at a clearing instant has the fraction after it)."""
+        w = np.ones((len(self.t), self.system.N))
+        for t_c, j, frac in (self.solution.breakdown or {}).get("fractions", []):
+            w[self.t >= t_c, j] = frac
+        return w
 
     def available(self) -> list[str]:
         return [*OUTPUTS, *(f"viscous_stretch_{k}" for k in range(self.system.K))]
@@ -100,7 +108,8 @@ class TransientResult:
         xi = [Y[:, k] + sysm.lam0 for k in range(sysm.sX.start, sysm.sX.stop)]
         U = Y[:, sysm.sU]
         c = mode.cap(lam)
-        V = U * (sysm.c0 / c)[:, None]
+        W = self.active_fractions() if len(t) == len(self.t) else np.ones_like(U)
+        V = U * (sysm.c0 / c)[:, None] / W
         R_sq, dR_sq = sysm.sheet(lam, np.maximum(lam_max, lam))
         R_line = sysm.line.line_resistance(R_sq, dR_sq, lam)[0] * np.ones_like(lam)
         r1 = sysm.line.share[0] * R_line
@@ -117,7 +126,7 @@ class TransientResult:
             i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
         else:
             i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
-        mean_v2 = np.mean(V * V, axis=1)
+        mean_v2 = np.mean(W * V * V, axis=1)
         s_load, s_e, s_el, s_k = mb.stresses(lam, xi, mean_v2)
         s_visc = sum(s_k, np.zeros_like(lam))
         if sysm.prescribed:
@@ -136,7 +145,7 @@ class TransientResult:
             "area_m2": lambda: mech.L0 * mech.W0 * mode.area_stretch(lam),
             "source_voltage_V": lambda: vs, "terminal_voltage_V": lambda: V[:, 0] + r1 * i0,
             "current_A": lambda: i0, "charge_C": lambda: sysm.C0 * U.sum(axis=1),
-            "capacitance_F": lambda: mech.capacitance(lam), "electrode_resistance_ohm": lambda: R_line,
+            "capacitance_F": lambda: mech.capacitance(lam) * W.mean(axis=1), "electrode_resistance_ohm": lambda: R_line,
             "sheet_resistance_ohm_per_sq": lambda: R_sq * ones,
             "far_end_voltage_V": lambda: V[:, -1], "mean_square_voltage_V2": lambda: mean_v2,
             "maxwell_stress_Pa": lambda: s_e, "elastic_stress_Pa": lambda: s_el, "viscous_stress_Pa": lambda: s_visc,
@@ -156,8 +165,8 @@ class TransientResult:
         sysm = self.system
         if not sysm.ledger:
             raise ValueError("the energy ledger was not integrated (analysis.ledger = false)")
-        Q = self.solution.y[-1, sysm.sQ]
-        terms = dict(zip(LEDGER, Q))
+        Q = self.solution.y[-1, sysm.sQ] - self.solution.y[0, sysm.sQ]
+        terms = dict(zip(sysm.ledger_names, Q))
         mech = sysm.mech
         ends = {k: self[k][[0, -1]] for k in ("electrostatic_energy_J", "elastic_energy_J", "kinetic_energy_J", "stretch")}
         d = {k: float(v[1] - v[0]) for k, v in ends.items()}
@@ -179,6 +188,8 @@ class TransientResult:
             "damping_dissipation_J": float(terms["D_damping"]),
             "work_on_load_J": load_work,
         }
+        if "D_breakdown" in terms:
+            out["breakdown_dissipation_J"] = float(terms["D_breakdown"])
         sinks = sum(v for k, v in out.items() if k != "source_energy_J")
         residual = out["source_energy_J"] - sinks
         # relative to the largest energy that moved, or that was stored at the start (a run from a charged
@@ -213,6 +224,8 @@ class TransientResult:
             "damping_dissipation_J": float(terms["D_damping"]),
             "work_on_load_J": load_work,
         }
+        if "D_breakdown" in terms:
+            out["breakdown_dissipation_J"] = float(terms["D_breakdown"])
         flat = [v for k, v in out.items() if k not in ("source_energy_J", "sources_J", "circuit_dissipation_J")]
         sinks = sum(flat) + sum(dissipated.values())
         residual = out["source_energy_J"] - sinks

@@ -35,6 +35,7 @@ from typing import Any
 from . import materials
 from .errors import SceneError
 from .params import build_section, check_section, check_value, close_match_hint, param, unknown_key_error, Spec
+from .breakdown.spec import BreakdownSpec
 from .kinematics import MODES, gent_lock_stretch
 
 INF = math.inf
@@ -272,7 +273,7 @@ class Driver:
 SECTIONS: dict[str, type] = {
     "device": Device, "elastomer": Elastomer, "electrodes": Electrodes, "drive": Drive,
     "load": Load, "membrane": Membrane, "analysis": Analysis, "events": Events, "outputs": Outputs,
-    "initial": Initial, "circuit": CircuitSection, "driver": Driver,
+    "initial": Initial, "circuit": CircuitSection, "driver": Driver, "breakdown": BreakdownSpec,
 }
 _NESTED = {"elastomer": {"branches": Branch}}
 _PRESETS = {"elastomer": materials.ELASTOMERS, "electrodes": materials.ELECTRODES}
@@ -296,6 +297,7 @@ class Scene:
     initial: Initial = field(default_factory=Initial)
     circuit: CircuitSection = field(default_factory=CircuitSection)
     driver: Driver = field(default_factory=Driver)
+    breakdown: BreakdownSpec = field(default_factory=BreakdownSpec)
 
     def __post_init__(self) -> None:
         for key, cls in SECTIONS.items():
@@ -315,6 +317,10 @@ class Scene:
         _check_consistency(self)
         _check_initial(self)
         _check_circuit(self)
+        if (self.breakdown.enabled and self.breakdown.cleared_area_m2 is None
+                and self.electrodes.sheet_resistance_ohm_per_sq == 0.0):
+            raise SceneError("breakdown.cleared_area_m2", None, "a value [m^2] for ideal electrodes (sheet "
+                             "resistance 0): the default scales with the sheet conductivity 1/R_sq")
 
     def drive_circuit(self):
         """The drive circuit (:class:`dynsim.circuit.elements.Circuit`) of ``[circuit]`` or ``[driver]``, or None
@@ -614,6 +620,9 @@ _READ_ONLY_WHEN: list[tuple[str, str, tuple[str, ...]]] = [
     # a switched drive circuit has no small-signal model yet: transients only
     ("circuit", "analysis.kind", ("transient",)),
     ("driver", "analysis.kind", ("transient",)),
+    # soft breakdown (MODEL.md section 8): transients, and only when enabled
+    ("breakdown", "breakdown.enabled", (True,)),
+    ("breakdown", "analysis.kind", ("transient",)),
 ]
 
 

@@ -42,6 +42,13 @@ class Simulation:
                                                  scene.analysis.t_end_s)
             self.plan.storage = "dense"
             self.plan.current_output = "port"
+        if self.system.breakdown is not None:  # channels switch on and off: the switched integration, dense
+            from .breakdown.events import breakdown_tolerances
+
+            self.tolerances = breakdown_tolerances(self.system, self.tolerances)
+            self.plan.storage = "dense"
+            if self.plan.current_output == "rate_of_charge":  # a channel's current leaves the film itself
+                self.plan.current_output = "link"
 
     def _terminal_voltage(self, t, y):
         s = self.system
@@ -52,7 +59,7 @@ class Simulation:
         return el["v"][0] + el["r1"] * el["I"][0]
 
     def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | Initial | dict | None = None,
-            t_end: float | None = None) -> TransientResult:
+            t_end: float | None = None, breakdown=None) -> TransientResult:
         """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
 
         The rows are, by default (``analysis.output_grid = "steps"``), IDA's accepted steps thinned to at most
@@ -61,7 +68,9 @@ class Simulation:
         breakpoint, every event and the stop are rows in all three. ``y0`` is the start (default: the scene's
         ``[initial]``): an :class:`~dynsim.scene.Initial` or a dict of its keys, or a vector in
         ``system.layout`` (checked: length and an admissible state, else SceneError naming ``y0``). ``t_end``
-        [s] overrides ``analysis.t_end_s``."""
+        [s] overrides ``analysis.t_end_s``. ``breakdown``: a
+        :class:`~dynsim.breakdown.events.BreakdownRuntime` that carries a device's weak spots from an earlier
+        run (proof testing, :meth:`run_proof_test`); default a fresh population from ``breakdown.seed``."""
         if y0 is not None:
             y0 = start_vector(self.system, y0)
         a = self.scene.analysis
@@ -69,15 +78,37 @@ class Simulation:
         if output_times is None and a.output_grid == "uniform":
             output_times = np.linspace(0.0, t_end, a.output_points)
         run = integrate
-        if self.system.circuit is not None:
+        if self.system.circuit is not None or self.system.breakdown is not None:
             from .switched import integrate_switched as run
         sol = run(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,
                         first_step=self.plan.first_step, voltage_of=self._terminal_voltage,
                         output_times=output_times, y0=y0, max_outputs=a.output_points,
-                        memory_limit_bytes=a.memory_limit_bytes)
+                        memory_limit_bytes=a.memory_limit_bytes,
+                        **({"breakdown": breakdown} if breakdown is not None else {}))
         return TransientResult(self.system, sol, self.plan)
+
+    def run_proof_test(self, runs: int | None = None) -> list[TransientResult]:
+        """The scene's drive run ``runs`` times (default ``breakdown.runs``) on the same device: each run starts
+        from the scene's ``[initial]`` state with the weak spots, cleared area and hard channels the earlier
+        runs left (MODEL.md section 8, seed Fig. 13)."""
+        from .breakdown.events import BreakdownRuntime
+
+        if self.system.breakdown is None:
+            from .errors import SceneError
+
+            raise SceneError("breakdown.enabled", False, "true for a proof test")
+        runs = self.system.breakdown.runs if runs is None else runs
+        results, pop = [], None
+        for k in range(runs):
+            rt = BreakdownRuntime(self.system, population=pop, run=k)
+            res = self.run(breakdown=rt)
+            results.append(res)
+            pop = rt.pop
+            if rt.stop:
+                break
+        return results
 
 
 def simulate(scene: Scene) -> TransientResult:

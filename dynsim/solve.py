@@ -90,6 +90,7 @@ class Solution:
     stats: dict = field(default_factory=dict)
     stopped_early: bool = False
     switch_log: dict = field(default_factory=dict)  # {switch: [(time_s, on), ...]} of a drive circuit
+    breakdown: dict | None = None  # spikes, fractions [(time_s, segment, active fraction)], population
 
 _EVENT_TEXT = {
     "gent_lock": "the film reached 99 % of its Gent lock (I1 - 3 = 0.99 Jm)",
@@ -263,7 +264,8 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     P, B, S, waveform, electrode = system._P, system._B, system._S, system.waveform, system.electrode
     # (an ideal source has no feed resistance for the ledger to lag through: its entries are left out)
     ledger_rows = dense and system.ledger and not system.ideal_source
-    assert not system.ledger or system.sQ.stop == system.n  # the ledger comes last in the layout
+    # the ledger (and the breakdown quadratures after it) come last in the layout
+    assert not system.ledger or system.sQ.stop == system.sB.start and system.sB.stop == system.n
     f0, f1, yh = np.empty(system.n), np.empty(system.n), np.empty(system.n)
 
     circ = system.circuit

@@ -49,7 +49,7 @@ def circuit_tolerances(system: DeaSystem, tol: Tolerances, rtol: float, t_end: f
     return Tolerances(rtol, atol)
 
 
-def _settled(system: DeaSystem, rt: ControllerRuntime, t: float, y: np.ndarray) -> np.ndarray:
+def _settled(system: DeaSystem, rt: ControllerRuntime | None, t: float, y: np.ndarray) -> np.ndarray:
     """Consistent algebraic unknowns (actuator and circuit) for the current switches, then the immediate guards
     that hold on them, until no machine moves."""
     for _ in range(4 * ControllerRuntime.MAX_CHAIN):
@@ -57,9 +57,10 @@ def _settled(system: DeaSystem, rt: ControllerRuntime, t: float, y: np.ndarray) 
         if not ok:
             big = int(np.argmax(np.abs(y)))
             raise SolverError("no consistent state after a switching instant: Newton did not converge on the "
-                              "algebraic rows", t, {system.layout.names[big]: float(y[big]), **rt.states()},
+                              "algebraic rows", t, {system.layout.names[big]: float(y[big]),
+                                                    **(rt.states() if rt else {})},
                               "a switch that opens an inductor's only path, or a diode too sharp for its circuit")
-        if not rt.settle(t, y):
+        if rt is None or not rt.settle(t, y):
             return y
     raise SolverError("the controllers do not settle at a switching instant", t, rt.states(),
                       "two machines undo each other's transitions: check their guards")
@@ -71,7 +72,7 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                        first_step: float = 0.0, voltage_of=None, output_times: np.ndarray | None = None,
                        y0: np.ndarray | None = None, max_outputs: int = 1000, max_transitions: int = 1_000_000,
                        stop_when=None, max_num_steps: int = 100000,
-                       memory_limit_bytes: float | None = None) -> Solution:
+                       memory_limit_bytes: float | None = None, breakdown=None) -> Solution:
     """Integrate ``system`` (with a drive circuit) from its start state to ``t_end`` [s].
 
     The arguments are those of :func:`dynsim.solve.integrate`; in addition ``max_transitions`` (more controller
@@ -81,13 +82,22 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
     state after the switching), every physical event and the stop. The solution's ``stats`` carry
     ``transitions`` and ``switch_log`` (``{switch: [(time_s, on), ...]}``)."""
     if storage != "dense":
-        raise ValueError("a drive circuit is solved with dense storage")
+        raise ValueError("switched systems (a drive circuit, breakdown channels) are solved with dense storage")
     asm = system.circuit
-    rt = ControllerRuntime(list(asm.circuit.controllers) + implied_controllers(asm.circuit), asm)
-    system.sw = rt.sw  # the residual reads the runtime's switch vector in place
+    rt = None
+    if asm is not None:
+        rt = ControllerRuntime(list(asm.circuit.controllers) + implied_controllers(asm.circuit), asm)
+        system.sw = rt.sw  # the residual reads the runtime's switch vector in place
+    bd = breakdown
+    if bd is None and system.breakdown is not None:
+        from .breakdown.events import BreakdownRuntime
+
+        bd = BreakdownRuntime(system)
+    machines = [m for m in (rt, bd) if m is not None]
+    bounds = np.cumsum([0] + [m.n_slots for m in machines])
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
-    n_ctl, n_phys = rt.n_slots, len(names)
+    n_ctl, n_phys = int(bounds[-1]), len(names)
     seg = [0.0]
     residual = system.residual
     counter = [0.0, 0]
@@ -109,8 +119,8 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
     if n_ctl + n_phys:
         def eventsfn(tau, y, yp, ev):
             t = seg[0] + tau
-            if n_ctl:
-                rt.roots(t, y, ev[:n_ctl])
+            for m, a, b in zip(machines, bounds[:-1], bounds[1:]):
+                m.roots(t, y, ev[a:b])
             if n_phys:
                 ev[n_ctl:] = g(t, y)
 
@@ -134,7 +144,8 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
         stopped[0] = stopped[0] or act == "stop"
 
     wall0 = time.perf_counter()
-    rt.start(0.0)
+    if rt is not None:
+        rt.start(0.0)
     if y0 is None:
         y, _ = system.initial_state()
     else:
@@ -155,11 +166,12 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
     t = 0.0
     hook = system.needs_step_hook
     while t < t_end and not stopped[0]:
-        t_stop = min(next((b for b in edges if b > t * (1.0 + 1e-12)), t_end), rt.deadline(), t_end)
+        deadline = min((m.deadline() for m in machines), default=math.inf)
+        t_stop = min(next((b for b in edges if b > t * (1.0 + 1e-12)), t_end), deadline, t_end)
         seg[0] = t0 = t
         tau_stop = t_stop - t0
         stats["integration_intervals"] += 1
-        n_before, changed = len(rt.log), False
+        n_before, changed = len(rt.log) if rt else 0, False
         try:
             _ida(solver.init_step, 0.0, y, yp)
             while True:
@@ -185,8 +197,10 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                     if stopped[0]:
                         rows.add(t, y, yp, system.lam_max)
                         break
-                    if n_ctl and rt.on_roots(t, y, fired[:n_ctl]):
-                        changed = True
+                    for m, a, b in zip(machines, bounds[:-1], bounds[1:]):
+                        if fired[a:b].any() and m.on_roots(t, y, fired[a:b]):
+                            changed = True
+                    if changed:
                         break
                     continue
                 if t >= t_stop:
@@ -200,12 +214,26 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
         stats["jacobian_evaluations"] += res.njev
         if stopped[0]:
             break
-        if t >= rt.deadline() * (1.0 - 1e-12):
-            changed = rt.on_time(t, y, 1e-12 * max(t, 1e-300)) or changed
-        if len(rt.log) > max_transitions:
+        for m in machines:
+            if t >= m.deadline() * (1.0 - 1e-12):
+                changed = m.on_time(t, y, 1e-12 * max(t, 1e-300)) or changed
+        if bd is not None:
+            for name, t_ev, j in bd.events[len([e for e in events if e.name == "hard_breakdown"]):]:
+                act = "stop" if bd.stop else "flag"
+                v = voltage_of(t_ev, y) if voltage_of else float("nan")
+                events.append(Event(name, float(t_ev), float(y[system.iL] + system.lam0), float(v), act,
+                                    f"hard breakdown in segment {j}: the channel did not clear within "
+                                    f"{system.breakdown.clearing_time_s:g} s"))
+            if bd.stop:
+                rows.add(t, y, yp, system.lam_max)
+                stopped[0] = True
+                break
+            if changed:
+                y = bd.apply_to_state(np.array(y, float))
+        if rt is not None and len(rt.log) > max_transitions:
             raise SolverError(f"more than {max_transitions} controller transitions", t, rt.states(),
                               "a chattering controller: widen its hysteresis band or check its guards")
-        if stop_when is not None and any(stop_when(tr) for tr in rt.log[n_before:]):
+        if stop_when is not None and rt is not None and any(stop_when(tr) for tr in rt.log[n_before:]):
             rows.add(t, y, yp, system.lam_max)
             break
         if t < t_end:
@@ -216,11 +244,15 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                 rows.add(t, y, yp, system.lam_max)  # the state after the switching
         else:
             rows.add(t, y, yp, system.lam_max)
-    stats.update(transitions=len(rt.log), wall_time_s=time.perf_counter() - wall0, step_attempts=counter[1])
+    stats.update(transitions=len(rt.log) if rt else 0, wall_time_s=time.perf_counter() - wall0,
+                 step_attempts=counter[1])
+    if bd is not None:
+        stats["breakdown_spikes"] = len(bd.spikes)
     ts, ys, yps, lmax = rows.arrays()
     stats["output_rows"] = len(ts)
     if not np.all(np.isfinite(ys)):
         bad = int(np.argmax(~np.all(np.isfinite(ys), axis=1)))
-        raise SolverError("the solution became non-finite", float(ts[bad]), rt.states(),
+        raise SolverError("the solution became non-finite", float(ts[bad]), rt.states() if rt else {},
                           "a switch opened an inductor without a path for its current")
-    return Solution(ts, ys, yps, lmax, events, stats, stopped[0] or t < t_end * (1 - 1e-12), rt.switch_log())
+    return Solution(ts, ys, yps, lmax, events, stats, stopped[0] or t < t_end * (1 - 1e-12),
+                    rt.switch_log() if rt else {}, bd.report() if bd is not None else None)

@@ -140,7 +140,17 @@ class DeaSystem:
                 lay.add(name, unit, diff)
             self.sw = asm.initial_switches()  # the switch vector; a controller runtime drives it in place
             self.port_indices = (asm.branch_index[asm.port.name], asm.node(asm.port.a), asm.node(asm.port.b))
-        self.sQ = lay.add("energy", "J", True, len(LEDGER)) if ledger else slice(0, 0)
+        self.breakdown = scene.breakdown if scene.breakdown.enabled else None
+        self.ledger_names = LEDGER + (("D_breakdown",) if self.breakdown is not None else ())
+        self.sQ = lay.add("energy", "J", True, len(self.ledger_names)) if ledger else slice(0, 0)
+        # the breakdown channels' energy and charge quadratures per segment (MODEL.md section 8), after the
+        # ledger: the ledger's Newton entries (solve._ledger_newton_entries) cover every row from the ledger on
+        self.sB = slice(lay.size, lay.size)
+        if self.breakdown is not None:
+            start = lay.size
+            lay.add("channel_energy", "J", True, segments)
+            lay.add("channel_charge", "C", True, segments)
+            self.sB = slice(start, lay.size)
         self.sU, self.iL, self.iW, self.sX = self.electrode.sU, self.membrane.iL, self.membrane.iW, self.membrane.sX
         self.inertia, self.damped = self.membrane.inertia, self.membrane.damped
         self.needs_step_hook = self.electrode.needs_step_hook
@@ -325,8 +335,21 @@ class DeaSystem:
 
     def _powers(self, t: float, ctx: Context) -> np.ndarray:
         """Rates of the ledger quadratures [W], gathered from the blocks' energy terms (MODEL.md section 9)."""
-        p = {**self.port.powers(t, ctx), **self.electrode.powers(ctx), **self.membrane.powers(t, ctx)}
-        return np.array([p[k] for k in LEDGER])
+        p = {**self.port.powers(t, ctx), **self.electrode.powers(ctx), **self.membrane.powers(t, ctx),
+             "D_breakdown": 0.0}  # the blocks have no breakdown channels: the kernel is their only statement
+        return np.array([p[k] for k in self.ledger_names])
+
+    # -- breakdown channels (MODEL.md section 8) ---------------------------------------------------------------
+    def set_channel(self, segment: int, conductance_S: float) -> None:
+        """A breakdown channel across ``segment`` (0: none), read by the compiled rows."""
+        self._P[kernel.N_PARAMS + segment] = conductance_S
+
+    def set_active_fraction(self, segment: int, fraction: float) -> None:
+        """The electroded fraction of ``segment`` left after clearing (1: intact)."""
+        self._P[kernel.N_PARAMS + self.N + segment] = fraction
+
+    def active_fractions(self) -> np.ndarray:
+        return self._P[kernel.N_PARAMS + self.N:kernel.N_PARAMS + 2 * self.N].copy()
 
     # -- Jacobian df/dy -----------------------------------------------------------------------------------
     def _build_pattern(self) -> None:

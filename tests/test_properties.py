@@ -24,6 +24,7 @@ from dynsim.errors import DynsimError
 from dynsim.kinematics import MODES, gent_lock_stretch
 from dynsim.result import OUTPUTS
 from dynsim.errors import SceneError
+from dynsim.breakdown.spec import BreakdownSpec
 from dynsim.scene import _READ_ONLY_WHEN as READ_ONLY_WHEN
 from dynsim.scene import SECTIONS, Branch, Scene
 from dynsim.simulation import Simulation
@@ -150,6 +151,8 @@ FUZZ: dict[str, dict] = {
     "driver": {"topology": "drive circuits: tests/test_drive_circuits.py",
                "parameters": "drive circuits: tests/test_drive_circuits.py"},
 }
+# soft breakdown has its own tests (tests/test_breakdown_dae.py, tests/test_breakdown_population.py)
+FUZZ["breakdown"] = {f.name: "soft breakdown: tests/test_breakdown_dae.py" for f in dataclasses.fields(BreakdownSpec)}
 FUZZ_BRANCH = {
     "shear_modulus_Pa": log_uniform(1e3, 1e5),
     "relaxation_time_s": log_uniform(1e-4, 10.0),

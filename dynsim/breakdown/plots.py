@@ -63,3 +63,31 @@ def weibull_plot(result: MonteCarloResult, spec: BreakdownSpec | None = None, ar
     if title:
         ax.set_title(title)
     return fig
+
+
+def plot_proof_runs(results: list, ax=None):
+    """Seed Fig. 13: the terminal current with its spikes, the voltage and the strain against time over the
+    runs of a proof test (runs end to end; each spike marked). Returns the figure (pyplot is not used)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 7.0), constrained_layout=True)
+    axes = fig.subplots(3, 1, sharex=True)
+    offset = 0.0
+    for k, r in enumerate(results):
+        t = r.t + offset
+        axes[0].plot(t * 1e3, r["current_A"] * 1e3, lw=0.8, color=f"C{k % 10}")
+        axes[1].plot(t * 1e3, r["terminal_voltage_V"] / 1e3, lw=1, color=f"C{k % 10}", label=f"run {k + 1}")
+        axes[2].plot(t * 1e3, (r["stretch"] / r["stretch"][0] - 1.0) * 100, lw=1, color=f"C{k % 10}")
+        for sp in (r.solution.breakdown or {}).get("spikes", []):
+            axes[0].axvline((sp["time_s"] + offset) * 1e3, color="r", lw=0.5, alpha=0.4)
+        offset = float(t[-1])
+    axes[0].set_ylabel("terminal current [mA]")
+    axes[0].set_yscale("symlog", linthresh=1e-3)
+    axes[0].set_title("soft breakdown spikes (red) over the runs of the proof test", fontsize=9)
+    axes[1].set_ylabel("terminal voltage [kV]")
+    axes[1].legend(fontsize=7)
+    axes[2].set_ylabel("actuation strain [%]")
+    axes[2].set_xlabel("time, runs end to end [ms]")
+    for ax_ in axes:
+        ax_.grid(True, alpha=0.3)
+    return fig

@@ -54,6 +54,8 @@ class BreakdownSpec:
     ``material`` preset's value, or 0 without a material: read them resolved as :attr:`a` and :attr:`g`.
     """
 
+    enabled: bool = param(False, doc="watch the weak spots in a transient: breakdown events, channels, "
+                                     "self-clearing (the other keys are read only when true)")
     material: str | None = param(None, choices=tuple(MATERIAL_EXPONENTS), kind=str,
                                  doc="preset of the strength exponents (vhb: a 0.25, g 0.63; silicone: a 0.25, "
                                      "g 0.77; seed Sec. IV C)")
