@@ -190,7 +190,16 @@ def _cmd_netlist(args) -> int:
     from .spice.export import export_netlist, subckt_text
 
     def export(scene, source):
-        text = subckt_text(planned_system(scene)) if args.subckt else export_netlist(scene)
+        if scene.drive_circuit() is not None and not args.subckt:
+            # the drive circuit with the actuator as one deck; its controllers replayed from dynsim's run
+            from .simulation import Simulation
+            from .spice.coupled import coupled_deck
+
+            sim = Simulation(scene)
+            run = sim.run()
+            text = coupled_deck(sim.system, scene.analysis.t_end_s, switch_log=run.solution.switch_log)
+        else:
+            text = subckt_text(planned_system(scene)) if args.subckt else export_netlist(scene)
         return text if text.endswith("\n") else text + "\n"
 
     if args.output == "-":

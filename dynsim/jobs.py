@@ -81,6 +81,10 @@ def run_transient(scene: Scene, out: Path) -> dict:
         summary["energy"] = result.ledger()
     if sim.system.circuit is not None:
         summary["files"] += _circuit_outputs(result, summary, out, scene.outputs.plots)
+    if sim.averaged:  # the converter's efficiencies from its per-pulse loss model on the averaged run
+        from .circuit.averaged import averaged_efficiency
+
+        summary["efficiency"] = {**averaged_efficiency(result, sim.source_scene), "model": "cycle-averaged"}
     if runs:
         summary["files"] += _breakdown_outputs(sim, runs, summary, out, scene.outputs.plots)
     if scene.outputs.plots:

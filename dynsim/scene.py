@@ -165,6 +165,11 @@ class Analysis:
                              doc="transient rows: IDA's accepted steps, thinned uniformly in step index (they "
                                  "resolve edges and ringing), or output_points uniform samples over t_end_s "
                                  "interpolated by IDA; the start, edges, events and the stop are rows in both")
+    driver_model: str = param("switched", choices=("switched", "averaged", "auto"),
+                              doc="a BCM converter preset ([driver] buck_boost, flyback): switched (every pulse), "
+                                  "cycle-averaged (docs/circuits.md section 8), or auto: averaged when the "
+                                  "switching is far above the actuator's bandwidths and the run spans at least "
+                                  "3 actuation cycles")
     fidelity: str = param("scene", choices=("scene", "auto"),
                           doc="scene: the scene's segments, inertia and ledger, with a warning where they miss "
                               "fidelity_target; auto: the plan chooses them from it (docs/plan.md)")
@@ -621,6 +626,7 @@ _READ_ONLY_WHEN: list[tuple[str, str, tuple[str, ...]]] = [
     ("circuit", "analysis.kind", ("transient",)),
     ("driver", "analysis.kind", ("transient",)),
     # soft breakdown (MODEL.md section 8): transients, and only when enabled
+    ("analysis.driver_model", "driver.topology", ("buck_boost", "flyback")),
     ("breakdown", "breakdown.enabled", (True,)),
     ("breakdown", "analysis.kind", ("transient",)),
 ]

@@ -17,6 +17,28 @@ from .solve import integrate
 from .system import DeaSystem
 
 
+def _driver_model(scene: Scene):
+    """(the scene to simulate, the plan's decision or None, averaged?): a BCM converter preset replaced by its
+    cycle-averaged model where ``analysis.driver_model`` asks for it, or allows it (``auto``: admissible, and
+    at least 3 actuation cycles)."""
+    if scene.driver.topology not in ("buck_boost", "flyback") or scene.analysis.driver_model == "switched":
+        return scene, None, False
+    from .circuit.averaged import averaged_scene, averaging_admissible
+    from .efficiency import actuation_period
+    from .plan import Decision
+
+    ok, why, err = averaging_admissible(scene)
+    T = actuation_period(scene.drive_circuit())
+    cycles = scene.analysis.t_end_s / T if T else 1.0
+    if scene.analysis.driver_model == "auto" and not (ok and cycles >= 3.0):
+        reason = why if not ok else f"{cycles:.3g} actuation cycles < 3: the switched model is affordable"
+        return scene, Decision("drive circuit", "switched converter", f"analysis.driver_model = 'auto'; {reason}"), False
+    return averaged_scene(scene), Decision(
+        "drive circuit", "cycle-averaged converter",
+        f"analysis.driver_model = {scene.analysis.driver_model!r}; {why}; estimated tab-voltage error "
+        f"{err:.2g} of the reference peak (docs/circuits.md section 8)", err, "tab voltage of the reference peak"), True
+
+
 def kernel_port_voltage(system: DeaSystem, y: np.ndarray):
     """v(tab) - v(ret) of a circuit's actuator port in state(s) ``y`` [V]."""
     _, tab, ret = system.port_indices
@@ -29,8 +51,12 @@ class Simulation:
     """Build the DAE of ``scene`` once; :meth:`run` integrates it with IDA."""
 
     def __init__(self, scene: Scene, circuit=None):
+        self.source_scene = scene  # the scene as given (the converter's parameters, for an averaged model)
+        scene, decision, self.averaged = _driver_model(scene)
         self.scene = scene
         self.plan = make_plan(scene)
+        if decision is not None:
+            self.plan.decisions.append(decision)
         p = self.plan
         # the plan's scene: the scene with the viscous branches the plan relaxed dropped (analysis.fidelity)
         self.system = DeaSystem(p.scene, p.segments, p.lumped, p.inertia, p.ledger, circuit=circuit)

@@ -254,3 +254,25 @@ def test_coupled_jacobian_equals_finite_differences(segments, sheet):
         scale = np.abs(FD[r]).max()
         bad = np.abs(J[r, :s.sQ.start] - FD[r, :s.sQ.start]) > 1e-5 * np.abs(FD[r, :s.sQ.start]) + 1e-8 * scale
         assert not bad.any(), (s.layout.names[r], [s.layout.names[c] for c in np.nonzero(bad)[0]])
+
+
+def test_the_plan_replaces_the_converter_by_its_averaged_model_when_asked(tmp_path):
+    """analysis.driver_model = 'averaged' runs the Thevenin stand-in (no switching) and reports the converter's
+    efficiencies from its loss model, close to the switched run's (tests/test_averaged.py has the tolerances);
+    'auto' keeps the switched model for a single actuation cycle."""
+    from dynsim.jobs import run_scene
+
+    drv = {"topology": "buck_boost", "reference": {"waveform": "square", "bias_V": 1000.0, "amplitude_V": 1000.0,
+                                                   "frequency_Hz": 100.0, "rise_s": 2e-3}}
+    sc = vhb_film(drv, 0.01)
+    avg = sc.replace(analysis={"driver_model": "averaged"})
+    sim = Simulation(avg)
+    assert sim.averaged and sim.system.circuit is None
+    assert any(d.choice == "cycle-averaged converter" for d in sim.plan.decisions)
+    auto = Simulation(sc.replace(analysis={"driver_model": "auto"}))
+    assert not auto.averaged and any(d.choice == "switched converter" for d in auto.plan.decisions)
+    s_avg = run_scene(avg, tmp_path / "avg")
+    s_sw = run_scene(sc.replace(outputs={"plots": False}), tmp_path / "sw")
+    assert s_avg["efficiency"]["model"] == "cycle-averaged"
+    assert s_avg["efficiency"]["mean"]["round_trip_efficiency"] == pytest.approx(
+        s_sw["efficiency"]["mean"]["round_trip_efficiency"], abs=0.015)

@@ -116,6 +116,7 @@ FUZZ: dict[str, dict] = {
         "max_order": st.integers(1, 5),
         "max_step_s": st.just(0.0),
         "output_grid": st.sampled_from(["steps", "uniform"]),
+        "driver_model": "drive circuits: tests/test_averaged.py, tests/test_drive_circuits.py",
         "fidelity": st.just("scene"),  # tests/test_plan.py checks the plan's choices against full runs
         "fidelity_target": "the plan's warnings and choices: tests/test_plan.py",
         "memory_limit_bytes": IGNORED,  # the stress tests and test_solve check the refusal

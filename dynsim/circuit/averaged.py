@@ -222,7 +222,7 @@ def _stand_in(scene: Scene, conv, t: np.ndarray, v: np.ndarray) -> Scene:
     data["driver"] = {}
     data["drive"] = {"waveform": "pwl", "times_s": [float(x) for x in t], "voltages_V": [float(x) for x in v],
                      "series_resistance_ohm": _DROP_SHARE * max(conv.band_V, 1.0) / I_max, "current_limit_A": I_max}
-    data["analysis"] = {**data["analysis"], "ledger": True}
+    data["analysis"] = {**data["analysis"], "ledger": True, "driver_model": "switched"}
     data["scene"] = {**data["scene"], "name": f"{data['scene']['name']} (cycle-averaged)"}
     return Scene.from_dict(data)
 
