@@ -92,6 +92,8 @@ class BreakdownRuntime:
         self._forming_spot: dict[int, int] = {}  # segment -> the spot whose channel conducts there
         self._pending: list = []
         self._apply_population()
+        # a run on a device that earlier runs cleared starts with those fractions (the result reads them here)
+        self.fractions = [(0.0, j, float(w)) for j, w in enumerate(system.active_fractions()) if w < 1.0]
 
     # -- set-up ------------------------------------------------------------------------------------------------
     def _initial_cutoff(self) -> float:

@@ -78,12 +78,17 @@ def plot_proof_runs(results: list, ax=None):
         axes[0].plot(t * 1e3, r["current_A"] * 1e3, lw=0.8, color=f"C{k % 10}")
         axes[1].plot(t * 1e3, r["terminal_voltage_V"] / 1e3, lw=1, color=f"C{k % 10}", label=f"run {k + 1}")
         axes[2].plot(t * 1e3, (r["stretch"] / r["stretch"][0] - 1.0) * 100, lw=1, color=f"C{k % 10}")
-        for sp in (r.solution.breakdown or {}).get("spikes", []):
-            axes[0].axvline((sp["time_s"] + offset) * 1e3, color="r", lw=0.5, alpha=0.4)
+        spikes = (r.solution.breakdown or {}).get("spikes", [])
+        if spikes:  # each spike's peak at the channel (nanoseconds: between the rows)
+            axes[0].plot([(sp["time_s"] + offset) * 1e3 for sp in spikes],
+                         [sp["peak_current_A"] * 1e3 for sp in spikes], "r.", ms=3,
+                         label="spike peaks (channel)" if k == 0 else None)
         offset = float(t[-1])
     axes[0].set_ylabel("terminal current [mA]")
     axes[0].set_yscale("symlog", linthresh=1e-3)
-    axes[0].set_title("soft breakdown spikes (red) over the runs of the proof test", fontsize=9)
+    axes[0].set_title("terminal current and the breakdown spikes' peak currents over the runs", fontsize=9)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
     axes[1].set_ylabel("terminal voltage [kV]")
     axes[1].legend(fontsize=7)
     axes[2].set_ylabel("actuation strain [%]")
