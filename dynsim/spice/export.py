@@ -64,6 +64,10 @@ class SpiceSettings:
     vntol: float = 1e-9
     chgtol: float = 1e-18
     method: str = "trap"
+    # ngspice's pivot threshold relative to the column's largest entry (default 1e-3): under the default the
+    # sparse LU of these decks fills in (271,347 of 276,999 entries at N = 512, 95 % of ngspice's time);
+    # 1e-12 keeps it at the matrix's own ~2N entries with the same answer (benchmarks/RESULTS.md)
+    pivrel: float = 1e-12
     max_step_s: float | None = None  # default: t_end / 10000, and 1/(200 f) for a sine or square
     output_points: int | None = None  # default: the scene's
 
@@ -334,7 +338,7 @@ def transient_deck(system: DeaSystem, t_end: float | None = None, settings: Spic
 def _options(st: SpiceSettings) -> str:
     # ngspice's default reltol (1e-3) also ends its Newton iterations in .op and .dc: tighten it everywhere
     return (f".options reltol={num(st.reltol)} abstol={num(st.abstol)} vntol={num(st.vntol)} "
-            f"chgtol={num(st.chgtol)} method={st.method}")
+            f"chgtol={num(st.chgtol)} pivrel={num(st.pivrel)} method={st.method}")
 
 
 def _default_max_step(scene: Scene, t_end: float) -> float:
