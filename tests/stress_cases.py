@@ -83,6 +83,20 @@ def cases() -> list[StressCase]:
             drive={"waveform": "step", "amplitude_V": 1000.0, "rise_s": 1e-5},
             analysis={"t_end_s": 2e-3, "segments": N, "output_points": 200}), "ledger",
             wall_limit_s=120.0, slow=N > 1000))
+    # 10**3 switching events: a buck-boost on the film (issue 10), every pulse a restart
+    out.append(StressCase("switching_1e3", _film(
+        drive={"series_resistance_ohm": 0.0},
+        driver={"topology": "buck_boost", "peak_current_A": 0.01, "band_V": 20.0,
+                "reference": {"waveform": "square", "bias_V": 500.0, "amplitude_V": 500.0, "frequency_Hz": 200.0,
+                              "rise_s": 1e-3}},
+        analysis={"t_end_s": 5e-3}), "ledger", wall_limit_s=180.0, checks={"switchings": 1000}))
+    # 10**3 breakdown events: a staircase over a weak film (issue 11), every spike two restarts
+    out.append(StressCase("breakdown_1e3", _film(
+        device={"length_m": 0.05, "width_m": 0.05},
+        breakdown={"enabled": True, "E0_V_per_m": 60e6, "beta": 8.0, "seed": 11, "cleared_area_m2": 1e-8},
+        drive={"waveform": "staircase", "step_V": 500.0, "step_duration_s": 1e-4, "steps": 10, "rise_s": 2e-5},
+        load={"kind": "clamp", "stretch": 1.0}, analysis={"t_end_s": 1e-3, "segments": 2}),
+        "ledger", wall_limit_s=180.0, checks={"spikes": 1000}))
     return out
 
 

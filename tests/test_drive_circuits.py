@@ -276,3 +276,24 @@ def test_the_plan_replaces_the_converter_by_its_averaged_model_when_asked(tmp_pa
     assert s_avg["efficiency"]["model"] == "cycle-averaged"
     assert s_avg["efficiency"]["mean"]["round_trip_efficiency"] == pytest.approx(
         s_sw["efficiency"]["mean"]["round_trip_efficiency"], abs=0.015)
+
+
+def test_a_pyspice_circuit_drives_the_actuator():
+    """A PySpice Circuit (through dynsim.circuit.netlist.from_pyspice) on the clamped film: an RC charge with
+    the closed form v(t) = V (1 - exp(-t / RC)) at the tab and half the energy lost in the resistor."""
+    from PySpice.Spice.Netlist import Circuit as PyCircuit
+    from PySpice.Unit import u_kOhm, u_V
+
+    from dynsim.circuit.netlist import from_pyspice
+
+    c = PyCircuit("rc on the film")
+    c.V("1", "sup", c.gnd, 1000 @ u_V)
+    c.R("1", "sup", "tab", 10 @ u_kOhm)
+    c.X("DEA", "dea", "tab", c.gnd)
+    scene = clamped("", 40 * 10e3 * C_FILM)
+    scene = Scene.from_dict({**scene.to_dict(), "circuit": {}})
+    r = Simulation(scene, circuit=from_pyspice(c)).run()
+    tau = 10e3 * C_FILM
+    v = r["terminal_voltage_V"]
+    assert np.allclose(v, 1000.0 * (1 - np.exp(-r.t / tau)), atol=1e-5 * 1000.0)
+    assert r.ledger()["circuit_dissipation_J"]["R1"] == pytest.approx(0.5 * C_FILM * 1000.0**2, rel=1e-6)

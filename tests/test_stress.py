@@ -69,6 +69,10 @@ def test_stress_case_ends_in_its_outcome(case):
         assert stops and stops[0].name == case.outcome, r.events
         assert t[-1] == pytest.approx(stops[0].time_s, rel=1e-9)
         assert t[-1] < case.scene.analysis.t_end_s
+    if case.checks.get("switchings"):
+        assert sum(on for log in r.solution.switch_log.values() for _, on in log) >= case.checks["switchings"]
+    if case.checks.get("spikes"):
+        assert len(r.solution.breakdown["spikes"]) >= case.checks["spikes"]
     if case.checks.get("passes_emi"):
         lam_emi = sim.plan.pull_in_stretch
         assert lam_emi is not None
