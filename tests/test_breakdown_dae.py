@@ -165,3 +165,20 @@ def test_run_writes_the_spike_table_and_the_breakdown_summary(tmp_path):
     for f in ("proof_test.png", "weibull.png", "spikes.csv"):
         assert (tmp_path / "out" / f).exists()
     json.loads((tmp_path / "out" / "summary.json").read_text())
+
+
+def test_a_fully_cleared_electrode_keeps_the_run_going():
+    """Patches of 3e-5 m**2 on segments of 1e-4 m**2: four spikes clear a segment; the run completes with every
+    segment at the floor fraction, no spot left to fail, and the ledger closed (it failed with a division by
+    zero before the floor)."""
+    from dynsim.breakdown.events import MIN_ACTIVE_FRACTION
+
+    sc = film({"E0_V_per_m": 60e6, "beta": 10.0, "seed": 3, "cleared_area_m2": 3e-5},
+              {"waveform": "ramp", "amplitude_V": 6000.0, "rise_s": 1e-3, "series_resistance_ohm": 1e3},
+              1e-3, segments=4, sheet=1e3, rtol=1e-6)
+    r = Simulation(sc).run()
+    w = r.active_fractions()[-1]
+    assert np.all(w == MIN_ACTIVE_FRACTION)
+    pop = r.solution.breakdown["population"]
+    assert not np.any(pop.state == 0)
+    assert r.ledger()["relative_residual"] < 1e-5

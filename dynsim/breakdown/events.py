@@ -34,6 +34,9 @@ from .clearing import cleared_area_m2, clearing_energy_J
 from .population import Population, draw_spots, equivalent_biaxial_stretch, strength_factor
 
 
+MIN_ACTIVE_FRACTION = 1e-3  # the floor of a segment's electroded fraction (a fully cleared segment)
+
+
 def breakdown_tolerances(system, tol):
     """``tol`` with the channels' quadratures scaled: energy to 1e-3 rtol of the clearing energy, charge to
     rtol of a segment's charge at the peak drive voltage."""
@@ -117,7 +120,7 @@ class BreakdownRuntime:
         """The system's active fractions and standing (hard) channels from the population; the weakest
         intact spot of each segment."""
         pop, sysm = self.pop, self.system
-        active = pop.active_area_m2 / np.asarray(pop.segment_areas_m2)
+        active = np.maximum(pop.active_area_m2 / np.asarray(pop.segment_areas_m2), MIN_ACTIVE_FRACTION)
         for j in range(self.N):
             sysm.set_active_fraction(j, float(active[j]))
             sysm.set_channel(j, 0.0)
@@ -204,7 +207,9 @@ class BreakdownRuntime:
         k = self._forming_spot.pop(j)
         w_old = float(sysm._P[sysm._P.size - self.N + j])
         self.pop = self.pop.with_cleared(k, a_ref)
-        w_new = float(self.pop.active_area_m2[j] / self.pop.segment_areas_m2[j])
+        # a fully cleared segment keeps a vestige of its electrode (MIN_ACTIVE_FRACTION): the line stays
+        # connected through it and its voltage stays defined; no spot of it can fail any more
+        w_new = max(float(self.pop.active_area_m2[j] / self.pop.segment_areas_m2[j]), MIN_ACTIVE_FRACTION)
         sp.cleared_area_m2 = a
         sysm.set_active_fraction(j, w_new)
         self.spikes.append(sp)
