@@ -89,7 +89,7 @@ def cases() -> list[StressCase]:
         driver={"topology": "buck_boost", "peak_current_A": 0.01, "band_V": 20.0,
                 "reference": {"waveform": "square", "bias_V": 500.0, "amplitude_V": 500.0, "frequency_Hz": 200.0,
                               "rise_s": 1e-3}},
-        analysis={"t_end_s": 5e-3}), "ledger", wall_limit_s=180.0, checks={"switchings": 1000}))
+        analysis={"t_end_s": 15e-3}), "ledger", wall_limit_s=180.0, checks={"switchings": 1000}))
     # 10**3 breakdown events: a staircase over a weak film (issue 11), every spike two restarts
     out.append(StressCase("breakdown_1e3", _film(
         device={"length_m": 0.05, "width_m": 0.05},
