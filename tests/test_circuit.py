@@ -486,3 +486,21 @@ def test_hysteresis_follower_keeps_the_voltage_in_its_band():
     err = tr["v(o)"][settled] - np.array([50.0 + 20.0 * math.sin(2 * math.pi * 50.0 * t) for t in tr.t[settled]])
     assert np.max(np.abs(err)) < 2.0 + 0.5  # the band plus the reference's motion within one RC
     assert tr.stats["transitions"] > 50
+
+
+def test_switch_log_collapses_toggles_at_one_instant():
+    """A switch turned off and on again at the same instant keeps one entry: its last state (a log that went
+    back in time made ngspice abort with "breakpoint in the past")."""
+    from dynsim.circuit.controllers import ControllerRuntime, Transition, clock
+    from dynsim.circuit.mna import Assembly
+
+    els = [VoltageSource("V1", "a", "0", dc(1.0)), Switch("S1", "a", "b", SwitchModel("SW", 1.0, 1e-12)),
+           Resistor("R1", "b", "0", 1.0)]
+    c = Circuit(els, (clock("ck", ("S1",), 1e-3),))
+    rt = ControllerRuntime(list(c.controllers), Assembly(c))
+    rt.start(0.0)
+    rt.log += [Transition(1e-3, "ck", "high", "low"), Transition(1e-3, "ck", "low", "high"),
+               Transition(2e-3, "ck", "high", "low")]
+    log = rt.switch_log()["S1"]
+    assert log == [(0.0, True), (2e-3, False)]
+    assert all(b[0] > a[0] for a, b in zip(log, log[1:]))

@@ -454,8 +454,11 @@ class ControllerRuntime:
             on = set(mach.state(tr.target).on)
             for s in mach.switches:
                 val = s in on
-                if not out.get(s) or out[s][-1][1] != val:
-                    out.setdefault(s, []).append((tr.time_s, val))
+                log = out.setdefault(s, [])
+                if log and log[-1][0] == tr.time_s:  # off and on again at one instant: the last state holds
+                    log.pop()
+                if not log or log[-1][1] != val:
+                    log.append((tr.time_s, val))
         return out
 
 
