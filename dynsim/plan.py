@@ -206,6 +206,11 @@ def make_plan(scene: Scene) -> Plan:
     fidelity, target = _fidelity_keys(scene)
     auto = fidelity == "auto"
     check = a.kind == "transient"  # only a transient's fidelity is planned here (frequency analyses: their own)
+    if scene.drive_circuit() is not None:
+        # the estimates read the drive's band from [drive]; a drive circuit's pulses are not estimated yet:
+        # the scene's segments, inertia and ledger stand, without warnings
+        check = auto = False
+        fidelity = "scene (a drive circuit: its switching band is not estimated)"
     decisions = [Decision("fidelity", fidelity, "analysis.fidelity: " + (
         "the plan chooses segments, inertia, ledger and branches" if auto else "the scene's own choices") +
         f"; target: current {target:g} of its amplitude, stretch {fid.STRETCH_SHARE * target:g} of its swing")]
