@@ -48,7 +48,7 @@ def main(out: Path) -> None:
     grid = {"electrodes.law": ["percolation", "constant"], "driver.inductance_H": INDUCTANCE_H,
             "driver.peak_current_A": PEAK_A}
     result = dynsim.sweep(base, grid, out=out / "charge_recovery")
-    law = np.array(result.column("electrodes.law"))
+    law = np.array(result.table()["electrodes.law"])
     L = np.array(result.column("driver.inductance_H"), float)
     I = np.array(result.column("driver.peak_current_A"), float)
     eta = np.array(result.column("efficiency.mean.round_trip_efficiency"), float)
@@ -70,7 +70,7 @@ def main(out: Path) -> None:
         ax.set_title(f"round-trip efficiency, electrodes: {which}", fontsize=10)
         fig.colorbar(im, ax=ax)
     best = int(np.nanargmax(eta))
-    cols = [c for c in result.columns() if c.startswith("efficiency.mean.losses_J.")]
+    cols = [c for c in result.table() if c.startswith("efficiency.mean.losses_J.")]
     names = [c.split(".")[-1].removesuffix("_J") for c in cols]
     for k, which in enumerate(("percolation", "constant")):
         j = int(np.flatnonzero((law == which) & (L == L[best]) & (I == I[best]))[0])
