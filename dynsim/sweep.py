@@ -52,7 +52,9 @@ from .scene import SECTIONS, Scene, check_analysis_reads
 
 SEED = "seed"
 """The Monte Carlo axis: plain whole numbers a point receives and records (in its hash, ``summary.json`` key
-``sweep.seed`` and the table). Scenes have no random parts yet, so today a seed axis only repeats points."""
+``sweep.seed`` and the table). A scene with soft breakdown (``breakdown.enabled``) draws its weak spots from
+it (``breakdown.seed``): a seed axis is a Monte Carlo over devices; other scenes have no random parts, and a
+seed axis only repeats their points."""
 
 _zip = zip  # the builtin: the functions below take a ``zip`` flag
 _HASH_DIGITS = 16
@@ -251,6 +253,8 @@ def points(scene: Scene, grid: Mapping[str, Any] | Sequence[Mapping[str, Any]], 
                 continue
             section, name = _check_key(key)
             changes.setdefault(section, {})[name] = value
+        if seed is not None and (changes.get("breakdown", {}).get("enabled", scene.breakdown.enabled)):
+            changes.setdefault("breakdown", {})["seed"] = seed  # the device's weak spots
         try:
             s = scene.replace(**changes)
             check_analysis_reads(s)

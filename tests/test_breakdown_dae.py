@@ -182,3 +182,18 @@ def test_a_fully_cleared_electrode_keeps_the_run_going():
     pop = r.solution.breakdown["population"]
     assert not np.any(pop.state == 0)
     assert r.ledger()["relative_residual"] < 1e-5
+
+
+def test_a_seed_axis_of_a_sweep_is_a_monte_carlo_over_devices(tmp_path):
+    """A sweep's seed axis sets breakdown.seed: different devices spike differently, the same seed the same."""
+    import dynsim
+
+    sc = film({"E0_V_per_m": 70e6, "beta": 10.0}, {"waveform": "staircase", "step_V": 1000.0,
+                                                   "step_duration_s": 2e-4, "steps": 5, "rise_s": 5e-5,
+                                                   "series_resistance_ohm": 1e4},
+              1.2e-3, segments=2, sheet=1e3, rtol=1e-6)
+    res = dynsim.sweep(sc, {"seed": [1, 2]}, out=tmp_path / "mc", workers=1, progress=False)
+    peak = res.column("breakdown.peak_current_A")
+    assert peak[0] != peak[1]
+    direct = Simulation(sc.replace(breakdown={"seed": 2})).run_proof_test()
+    assert peak[1] == max(s["peak_current_A"] for r in direct for s in r.solution.breakdown["spikes"])
