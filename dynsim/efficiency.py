@@ -97,6 +97,60 @@ def _row(t: np.ndarray, time: float) -> int:
     return int(np.clip(np.searchsorted(t, time * (1 + 1e-12), side="right") - 1, 0, len(t) - 1))
 
 
+def cycle_bounds(t: np.ndarray, period_s: float | None) -> list[tuple[float, float]]:
+    """The complete actuation cycles ``[k T, (k + 1) T]`` within the rows' times (the whole run if there is no
+    period or the run is shorter than one)."""
+    t_end = float(t[-1])
+    if period_s is None or period_s >= t_end * (1 + 1e-9):
+        return [(0.0, t_end)]
+    return [(k * period_s, (k + 1) * period_s) for k in range(int(math.floor(t_end / period_s * (1 + 1e-9))))]
+
+
+def cycles_from_books(result, supplied_J: np.ndarray, losses_J: dict, port_J: np.ndarray,
+                      period_s: float | None) -> list[CycleEfficiency]:
+    """Per actuation cycle, from cumulative series at the result's rows [J]: the supply's given energy
+    ``supplied_J``, each loss (``{name_J: series}``, the actuator's electrode, viscous and damping terms
+    included by the caller) and the energy into the actuator's terminals ``port_J``. Shared by the switched
+    run (the ledger's quadratures) and the cycle-averaged one (its per-pulse loss model)."""
+    sysm, t = result.system, result.t
+    W_es = result["electrostatic_energy_J"]
+    lam = result["stretch"]
+    mech = sysm.mech
+    # the load's force and displacement, F = s_load x face area, x = m L0 lam: the power m V s dlam/dt is F dx/dt
+    F_load = result["load_stress_Pa"] * mech.face_area
+    x = mech.mode.multiplicity * mech.L0 * lam
+    Y, q0 = result.solution.y, sysm.sQ.start
+    W_p = Y[:, q0 + sysm.ledger_names.index("W_prescribed")]
+    out = []
+    for a, b in cycle_bounds(t, period_s):
+        ia, ib = _row(t, a), _row(t, b)
+        idx = slice(ia, ib + 1)
+        idd = ia + int(np.argmax(W_es[idx]))
+        drawn = float(supplied_J[idd] - supplied_J[ia])
+        returned = float(supplied_J[idd] - supplied_J[ib])
+        stored = float(W_es[idd])
+        losses = {k: float(v[ib] - v[ia]) for k, v in losses_J.items()}
+        work = float(W_p[ib] - W_p[ia]) if sysm.prescribed else \
+            float(mech.load_potential(lam[ib]) - mech.load_potential(lam[ia]))
+        charged = stored - float(W_es[ia])
+        out.append(CycleEfficiency(
+            float(t[ia]), float(t[ib]), float(t[idd]), drawn, returned, stored,
+            charged / drawn if drawn > 0 else float("nan"),
+            returned / stored if stored > 0 else float("nan"),
+            returned / drawn if drawn > 0 else float("nan"),
+            losses, work, float(port_J[ib] - port_J[ia]),
+            float(np.trapezoid(F_load[idx], x[idx])) if ib > ia else 0.0))
+    return out
+
+
+def actuator_losses(result) -> dict:
+    """The actuator's cumulative loss series [J]: electrode line, viscous branches, damping (the ledger)."""
+    sysm = result.system
+    Y, q0 = result.solution.y, sysm.sQ.start
+    term = {name: Y[:, q0 + k] for k, name in enumerate(sysm.ledger_names)}
+    return {"electrode_J": term["D_electrode"], "viscous_J": term["D_viscous"], "damping_J": term["D_damping"]}
+
+
 def cycle_efficiencies(result, supply: str | None = None, period_s: float | None = None) -> list[CycleEfficiency]:
     """Per actuation cycle (complete cycles only; the whole run if there is no period), see the module doc."""
     sysm = result.system
@@ -107,61 +161,30 @@ def cycle_efficiencies(result, supply: str | None = None, period_s: float | None
         raise SceneError("analysis.ledger", False, "true for efficiencies (they are read from the energy ledger)")
     supply = supply or supply_element(c.circuit)
     T = period_s if period_s is not None else actuation_period(c.circuit)
-    t = result.t
-    t_end = float(t[-1])
-    if T is None or T >= t_end * (1 + 1e-9):
-        bounds = [(0.0, t_end)]
-    else:
-        n = int(math.floor(t_end / T * (1 + 1e-9)))
-        bounds = [(k * T, (k + 1) * T) for k in range(n)]
-    S = supplied_energy(result, supply)
-    W_es = result["electrostatic_energy_J"]
     Y = result.solution.y
-    q0 = sysm.sQ.start
-    terms = {name: Y[:, q0 + k] for k, name in enumerate(sysm.ledger_names)}
-    losses_idx = {k: i for k, i in c.energy_index.items() if not c.layout.names[i - c.offset].startswith("E_delivered")}
-    lam = result["stretch"]
-    mech = sysm.mech
-    # the load's force and displacement, F = s_load x face area, x = m L0 lam: the power m V s dlam/dt is F dx/dt
-    F_load = result["load_stress_Pa"] * mech.face_area
-    x = mech.mode.multiplicity * mech.L0 * lam
-    out = []
-    for a, b in bounds:
-        ia, ib = _row(t, a), _row(t, b)
-        idx = slice(ia, ib + 1)
-        idd = ia + int(np.argmax(W_es[idx]))
-        drawn = float(S[idd] - S[ia])
-        returned = float(S[idd] - S[ib])
-        stored = float(W_es[idd])
-        losses = {f"{k}_J": float(Y[ib, i] - Y[ia, i]) for k, i in losses_idx.items()}
-        losses["electrode_J"] = float(terms["D_electrode"][ib] - terms["D_electrode"][ia])
-        losses["viscous_J"] = float(terms["D_viscous"][ib] - terms["D_viscous"][ia])
-        losses["damping_J"] = float(terms["D_damping"][ib] - terms["D_damping"][ia])
-        work = float(mech.load_potential(lam[ib]) - mech.load_potential(lam[ia])) if not sysm.prescribed else \
-            float(terms["W_prescribed"][ib] - terms["W_prescribed"][ia])
-        charged = stored - float(W_es[ia])
-        out.append(CycleEfficiency(
-            float(t[ia]), float(t[ib]), float(t[idd]), drawn, returned, stored,
-            charged / drawn if drawn > 0 else float("nan"),
-            returned / stored if stored > 0 else float("nan"),
-            returned / drawn if drawn > 0 else float("nan"),
-            losses, work,
-            float(terms["E_source"][ib] - terms["E_source"][ia]),
-            float(np.trapezoid(F_load[idx], x[idx])) if ib > ia else 0.0))
-    return out
+    losses = {f"{k}_J": Y[:, i] for k, i in c.energy_index.items()
+              if not c.layout.names[i - c.offset].startswith("E_delivered")}
+    losses.update(actuator_losses(result))
+    port = Y[:, sysm.sQ.start + sysm.ledger_names.index("E_source")]
+    return cycles_from_books(result, supplied_energy(result, supply), losses, port, T)
 
 
-def efficiency_summary(result, supply: str | None = None, period_s: float | None = None) -> dict:
-    """``summary.json`` key ``efficiency``: the supply, the cycles, and the means over complete cycles."""
-    cycles = cycle_efficiencies(result, supply, period_s)
+def mean_of_cycles(cycles: list[CycleEfficiency]) -> dict:
+    """The means over complete cycles, the loss table's means, and the run's average round trip (energy
+    returned over energy drawn, summed over the cycles)."""
     keys = ("drawn_J", "returned_J", "stored_J", "charging_efficiency", "recovery_efficiency",
             "round_trip_efficiency", "mechanical_work_J", "vq_loop_area_J", "fx_loop_area_J")
     mean = {k: float(np.mean([getattr(cy, k) for cy in cycles])) for k in keys}
     loss_keys = cycles[0].losses_J.keys() if cycles else []
     mean["losses_J"] = {k: float(np.mean([cy.losses_J[k] for cy in cycles])) for k in loss_keys}
-    # the average over the run: energy returned over energy drawn in total (cycles' sums)
     drawn = sum(cy.drawn_J for cy in cycles)
     mean["average_round_trip_efficiency"] = sum(cy.returned_J for cy in cycles) / drawn if drawn > 0 else float("nan")
+    return mean
+
+
+def efficiency_summary(result, supply: str | None = None, period_s: float | None = None) -> dict:
+    """``summary.json`` key ``efficiency``: the supply, the cycles, and the means over complete cycles."""
+    cycles = cycle_efficiencies(result, supply, period_s)
     return {"supply": supply or supply_element(result.system.circuit.circuit),
             "period_s": period_s if period_s is not None else actuation_period(result.system.circuit.circuit),
-            "cycles": [cy.to_dict() for cy in cycles], "mean": mean}
+            "cycles": [cy.to_dict() for cy in cycles], "mean": mean_of_cycles(cycles)}

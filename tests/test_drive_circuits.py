@@ -151,12 +151,16 @@ def test_buck_boost_recovery_rises_with_inductor_quality():
     assert rec[2.0] > rec[200.0] + 0.005 > rec[2000.0] + 0.05
 
 
+def pulses(result, *switches) -> int:
+    """How many times the switches turned on."""
+    return sum(on for s in switches for _, on in result.solution.switch_log[s])
+
+
 def test_buck_boost_runs_1000_switching_cycles():
     r = Simulation(vhb_film({"topology": "buck_boost", "peak_current_A": 0.02,
                              "reference": {"waveform": "square", "bias_V": 1000.0, "amplitude_V": 1000.0,
                                            "frequency_Hz": 200.0, "rise_s": 1e-3}}, 0.01)).run()
-    pulses = sum(1 for t, on in r.solution.switch_log["S1"] if on) + sum(1 for t, on in r.solution.switch_log["S2"] if on)
-    assert pulses >= 1000
+    assert pulses(r, "S1", "S2") >= 1000
     assert r.ledger()["relative_residual"] < 1e-4
     e = efficiency_summary(r)
     assert len(e["cycles"]) == 2
@@ -171,8 +175,7 @@ def test_flyback_runs_1000_switching_cycles():
     r = Simulation(vhb_film({"topology": "flyback", "peak_current_A": 0.1,
                              "reference": {"waveform": "square", "bias_V": 500.0, "amplitude_V": 500.0,
                                            "frequency_Hz": 100.0, "rise_s": 2e-3}}, 0.01)).run()
-    pulses = sum(1 for t, on in r.solution.switch_log["SP"] if on) + sum(1 for t, on in r.solution.switch_log["SS"] if on)
-    assert pulses >= 1000
+    assert pulses(r, "SP", "SS") >= 1000
     assert r.ledger()["relative_residual"] < 2e-2
     c = cycle_efficiencies(r)[0]
     assert 0.0 < c.round_trip_efficiency < c.charging_efficiency < 1.0

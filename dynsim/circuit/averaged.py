@@ -352,55 +352,15 @@ def averaged_efficiency(result, scene: Scene, period_s: float | None = None) -> 
     the energy stored at the discharge start (the row of largest electrostatic energy), the charging, recovery
     and round-trip efficiencies, the loss table (each converter element, the electrode line with its pulse
     ripple, viscous, damping), the mechanical work and the V-Q and F-x loop areas."""
-    from ..efficiency import CycleEfficiency, actuation_period, supply_element
-    from ..system import LEDGER
+    from ..efficiency import actuation_period, actuator_losses, cycles_from_books, mean_of_cycles, supply_element
 
     conv = converter_of(scene)
     circuit = conv.circuit()
     supply = supply_element(circuit)
     T = period_s if period_s is not None else actuation_period(circuit)
     books = converter_losses(result, scene)
-    sysm = result.system
-    t = result.t
-    t_end = float(t[-1])
-    if T is None or T >= t_end * (1 + 1e-9):
-        bounds = [(0.0, t_end)]
-    else:
-        bounds = [(k * T, (k + 1) * T) for k in range(int(math.floor(t_end / T * (1 + 1e-9))))]
-    S, W_es = books["supplied_J"], result["electrostatic_energy_J"]
-    Y = result.solution.y
-    q0 = sysm.sQ.start
-    terms = {name: Y[:, q0 + k] for k, name in enumerate(LEDGER)}
-    mech = sysm.mech
-    lam = result["stretch"]
-    F_load = result["load_stress_Pa"] * mech.face_area
-    x = mech.mode.multiplicity * mech.L0 * lam
-    keys = _element_keys(conv)
-    cycles = []
-    for a, b in bounds:
-        ia = int(np.clip(np.searchsorted(t, a * (1 + 1e-12), side="right") - 1, 0, len(t) - 1))
-        ib = int(np.clip(np.searchsorted(t, b * (1 + 1e-12), side="right") - 1, 0, len(t) - 1))
-        idx = slice(ia, ib + 1)
-        idd = ia + int(np.argmax(W_es[idx]))
-        drawn, returned, stored = float(S[idd] - S[ia]), float(S[idd] - S[ib]), float(W_es[idd])
-        losses = {f"{k}_J": float(books[k][ib] - books[k][ia]) for k in keys}
-        losses["electrode_J"] = float(terms["D_electrode"][ib] - terms["D_electrode"][ia]
-                                      + books["electrode_ripple_J"][ib] - books["electrode_ripple_J"][ia])
-        losses["viscous_J"] = float(terms["D_viscous"][ib] - terms["D_viscous"][ia])
-        losses["damping_J"] = float(terms["D_damping"][ib] - terms["D_damping"][ia])
-        work = float(mech.load_potential(lam[ib]) - mech.load_potential(lam[ia])) if not sysm.prescribed else \
-            float(terms["W_prescribed"][ib] - terms["W_prescribed"][ia])
-        charged = stored - float(W_es[ia])
-        cycles.append(CycleEfficiency(
-            float(t[ia]), float(t[ib]), float(t[idd]), drawn, returned, stored,
-            charged / drawn if drawn > 0 else float("nan"), returned / stored if stored > 0 else float("nan"),
-            returned / drawn if drawn > 0 else float("nan"), losses, work,
-            float(books["port_J"][ib] - books["port_J"][ia]),
-            float(np.trapezoid(F_load[idx], x[idx])) if ib > ia else 0.0))
-    names = ("drawn_J", "returned_J", "stored_J", "charging_efficiency", "recovery_efficiency",
-             "round_trip_efficiency", "mechanical_work_J", "vq_loop_area_J", "fx_loop_area_J")
-    mean = {k: float(np.mean([getattr(cy, k) for cy in cycles])) for k in names}
-    mean["losses_J"] = {k: float(np.mean([cy.losses_J[k] for cy in cycles])) for k in cycles[0].losses_J}
-    total = sum(cy.drawn_J for cy in cycles)
-    mean["average_round_trip_efficiency"] = sum(cy.returned_J for cy in cycles) / total if total > 0 else float("nan")
-    return {"supply": supply, "period_s": T, "cycles": [cy.to_dict() for cy in cycles], "mean": mean}
+    losses = {f"{k}_J": books[k] for k in _element_keys(conv)}
+    losses.update(actuator_losses(result))
+    losses["electrode_J"] = losses["electrode_J"] + books["electrode_ripple_J"]  # the pulses' ripple in the line
+    cycles = cycles_from_books(result, books["supplied_J"], losses, books["port_J"], T)
+    return {"supply": supply, "period_s": T, "cycles": [cy.to_dict() for cy in cycles], "mean": mean_of_cycles(cycles)}
