@@ -387,6 +387,11 @@ def make_plan(scene: Scene) -> Plan:
     built = scene
     if relaxed_idx:
         built = _without_branches(scene, relaxed_idx)
+    if scene.drive_circuit() is not None:  # the estimates above read [drive], which the circuit replaces
+        for d in decisions:
+            if d.what in ("electrode line", "inertia", "stretch swing") or d.what.startswith("branch "):
+                d.reason = "the scene's value (not estimated: the estimate reads [drive], which a drive circuit replaces)"
+                d.error, d.meets = None, ""
     return Plan(N, lumped, inertia, ledger, storage, events, pull_in, swing, decisions=decisions,
                 fidelity=fidelity, target=target, scene=built)
 
