@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from . import constitutive as con
 from .errors import SceneError
@@ -183,6 +182,8 @@ class Mechanics:
                 if nxt - lam < 1e-12:
                     break
             if (f(nxt) > 0.0) != (f(lam) > 0.0):
+                from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
+
                 return brentq(f, min(lam, nxt), max(lam, nxt), xtol=1e-14, rtol=1e-14)
             lam = nxt
             step = min(step * 1.2, 0.05)

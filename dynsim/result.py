@@ -42,6 +42,25 @@ OUTPUTS = {
 }
 
 
+#: Elements of a (times, N) block that the output reductions work on at once (2 MB: stays in cache).
+_BLOCK_ELEMENTS = 1 << 18
+
+
+class _Once:
+    """Values computed from their recipes on first use, then kept; a recipe reads the others through the
+    table (``recipe(table)``). The outputs (``outputs``) come out as fresh float arrays: an output never
+    shares memory with an intermediate that other outputs still read (a caller may modify it in place)."""
+
+    def __init__(self, recipes: dict, outputs: list[str]):
+        self._recipes, self._outputs, self._values = recipes, set(outputs), {}
+
+    def __getitem__(self, key: str):
+        if key not in self._values:
+            value = self._recipes[key](self)
+            self._values[key] = np.array(value, float) if key in self._outputs else value
+        return self._values[key]
+
+
 @dataclass
 class TransientResult:
     """A transient run: the solution at the output times, the plan, events and statistics."""
@@ -50,6 +69,7 @@ class TransientResult:
     solution: Solution
     plan: object
     _cache: dict = field(default_factory=dict)
+    _table: _Once | None = field(default=None, repr=False)
 
     @property
     def t(self) -> np.ndarray:
@@ -65,8 +85,11 @@ class TransientResult:
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._cache:
-            sol = self.solution
-            self._cache.update(self._evaluate(sol.t, sol.y, sol.lam_max, [name], sol.yp))
+            self._check_names([name])
+            if self._table is None:  # the intermediates shared by the outputs, each computed once per result
+                sol = self.solution
+                self._table = self._outputs(sol.t, sol.y, sol.lam_max, sol.yp)
+            self._cache[name] = self._table[name]
         return self._cache[name]
 
     def segment_voltages_V(self) -> np.ndarray:
@@ -96,68 +119,112 @@ class TransientResult:
         plan found that to be a small difference of kilovolt nodes (``plan.current_output``), the rate of the
         total charge ``C0 sum_j du_j/dt`` from ``Yp`` (Kirchhoff at the tab: the same current, without the
         cancellation)."""
-        sysm, mech = self.system, self.system.mech
+        self._check_names(names)
+        table = self._outputs(t, Y, lam_max, Yp)
+        return {n: table[n] for n in names}
+
+    def _check_names(self, names: list[str]) -> None:
         unknown = [n for n in names if n not in self.available()]
         if unknown:
             raise KeyError(f"unknown outputs {unknown}; available: {self.available()}")
-        # every output at every time at once: the blocks' functions take arrays as they take floats
+
+    def _outputs(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, Yp: np.ndarray | None) -> _Once:
+        """Every output at the states ``Y`` (rows) as a table that computes an output, and the intermediates
+        it needs (the segment voltages, the stresses, the drive voltage...), on first use and keeps them:
+        reading all outputs costs each intermediate once (issue 12 item 5). The blocks' functions take arrays
+        as they take floats, so each is vectorised over time."""
+        sysm, mech = self.system, self.system.mech
         mode, mb = mech.mode, sysm.membrane
         t = np.asarray(t, float)
-        lam = Y[:, sysm.iL] + sysm.lam0
-        w = Y[:, sysm.iW] if sysm.iW is not None else None
-        xi = [Y[:, k] + sysm.lam0 for k in range(sysm.sX.start, sysm.sX.stop)]
-        U = Y[:, sysm.sU]
-        c = mode.cap(lam)
-        W = self.active_fractions() if len(t) == len(self.t) else np.ones_like(U)
-        V = U * (sysm.c0 / c)[:, None] / W
-        R_sq, dR_sq = sysm.sheet(lam, np.maximum(lam_max, lam))
-        R_line = sysm.line.line_resistance(R_sq, dR_sq, lam)[0] * np.ones_like(lam)
-        r1 = sysm.line.share[0] * R_line
-        if sysm.circuit is not None:  # the circuit drives the port: its voltage and current are states
-            from .simulation import kernel_port_voltage
 
-            vs = kernel_port_voltage(sysm, Y)
-            i0 = Y[:, sysm.port_indices[0]]
-        else:
-            vs = np.array([sysm.waveform(tj) for tj in t])
-        if sysm.circuit is not None:
-            pass
-        elif Yp is not None and self.plan.current_output == "rate_of_charge":
-            i0 = sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
-        else:
-            i0 = sysm.port.current_at(vs, V[:, 0], r1)[0]
-        mean_v2 = np.mean(W * V * V, axis=1)
-        s_load, s_e, s_el, s_k = mb.stresses(lam, xi, mean_v2)
-        s_visc = sum(s_k, np.zeros_like(lam))
-        if sysm.prescribed:
-            rate = sysm.prescribed_stretch(t)[1]
-        elif sysm.inertia:
-            rate = w
-        elif sysm.damped:
-            rate = (s_load + s_e - s_el - s_visc) / mech.c_d
-        else:
-            rate = Yp[:, sysm.iL] if Yp is not None else np.full_like(lam, np.nan)  # algebraic: IDA's y'
-        ones = np.ones_like(lam)
-        lazy = {
-            "time_s": lambda: t, "stretch": lambda: lam, "stretch_rate_per_s": lambda: rate,
-            "thickness_stretch": lambda: mode.thickness_stretch(lam),
-            "thickness_m": lambda: mech.H * mode.thickness_stretch(lam),
-            "area_m2": lambda: mech.L0 * mech.W0 * mode.area_stretch(lam),
-            "source_voltage_V": lambda: vs, "terminal_voltage_V": lambda: V[:, 0] + r1 * i0,
-            "current_A": lambda: i0, "charge_C": lambda: sysm.C0 * U.sum(axis=1),
-            "capacitance_F": lambda: mech.capacitance(lam) * W.mean(axis=1), "electrode_resistance_ohm": lambda: R_line,
-            "sheet_resistance_ohm_per_sq": lambda: R_sq * ones,
-            "far_end_voltage_V": lambda: V[:, -1], "mean_square_voltage_V2": lambda: mean_v2,
-            "maxwell_stress_Pa": lambda: s_e, "elastic_stress_Pa": lambda: s_el, "viscous_stress_Pa": lambda: s_visc,
-            "load_stress_Pa": lambda: s_load * ones,
-            "reaction_force_N": lambda: ((s_el + s_visc - s_e) * mech.face_area if sysm.prescribed else 0.0 * ones),
-            "electrostatic_energy_J": lambda: 0.5 * sysm.C0 * np.sum(U * V, axis=1),
-            "elastic_energy_J": lambda: mb.elastic_energy(lam, xi) * ones,
-            "kinetic_energy_J": lambda: mech.kinetic_energy(w) if w is not None else 0.0 * ones,
+        def line(v):
+            """The reductions over the segments, a row per time, in blocks of rows: the (times, N) voltages
+            ``v_j = u_j c(lam0) / c(lam) / w_j`` (docs/model.md G) are never held whole (64 MB at N = 4096)."""
+            U, ratio = v["U"], sysm.c0 / mode.cap(v["lam"])
+            cleared = len(t) == len(self.t) and (self.solution.breakdown or {}).get("fractions")
+            W = self.active_fractions() if cleared else None  # else every fraction is 1: no division
+            out = {k: np.empty(len(t)) for k in ("V_tab", "V_far", "mean_v2", "sum_UV", "W_mean")}
+            step = max(1, _BLOCK_ELEMENTS // max(U.shape[1], 1))
+            for a in range(0, len(t), step):
+                rows = slice(a, a + step)
+                Ub = U[rows]
+                V = Ub * ratio[rows, None]
+                if W is not None:
+                    V /= W[rows]
+                out["V_tab"][rows], out["V_far"][rows] = V[:, 0], V[:, -1]
+                out["mean_v2"][rows] = np.mean(V * V if W is None else W[rows] * V * V, axis=1)
+                out["sum_UV"][rows] = np.sum(Ub * V, axis=1)
+                out["W_mean"][rows] = 1.0 if W is None else W[rows].mean(axis=1)
+            return out
+
+        def vs(v):
+            if sysm.circuit is not None:  # the circuit drives the port: its voltage and current are states
+                from .simulation import kernel_port_voltage
+
+                return kernel_port_voltage(sysm, Y)
+            return np.array([sysm.waveform(tj) for tj in t])
+
+        def i0(v):
+            if sysm.circuit is not None:
+                return Y[:, sysm.port_indices[0]]
+            if Yp is not None and self.plan.current_output == "rate_of_charge":
+                return sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
+            return sysm.port.current_at(v["vs"], v["line"]["V_tab"], v["r1"])[0]
+
+        def rate(v):
+            if sysm.prescribed:
+                return sysm.prescribed_stretch(t)[1]
+            if sysm.inertia:
+                return v["w"]
+            if sysm.damped:
+                return (v["s_load"] + v["s_e"] - v["s_el"] - v["s_visc"]) / mech.c_d
+            return Yp[:, sysm.iL] if Yp is not None else np.full_like(v["lam"], np.nan)  # algebraic: IDA's y'
+
+        recipes = {
+            # intermediates
+            "lam": lambda v: Y[:, sysm.iL] + sysm.lam0,
+            "w": lambda v: Y[:, sysm.iW] if sysm.iW is not None else None,
+            "xi": lambda v: [Y[:, k] + sysm.lam0 for k in range(sysm.sX.start, sysm.sX.stop)],
+            "U": lambda v: Y[:, sysm.sU],
+            "line": line,
+            "sheet": lambda v: sysm.sheet(v["lam"], np.maximum(lam_max, v["lam"])),
+            "R_sq": lambda v: v["sheet"][0],
+            "R_line": lambda v: sysm.line.line_resistance(v["R_sq"], v["sheet"][1], v["lam"])[0] * v["ones"],
+            "r1": lambda v: sysm.line.share[0] * v["R_line"],
+            "vs": vs,
+            "i0": i0,
+            "stresses": lambda v: mb.stresses(v["lam"], v["xi"], v["line"]["mean_v2"]),
+            "s_load": lambda v: v["stresses"][0],
+            "s_e": lambda v: v["stresses"][1],
+            "s_el": lambda v: v["stresses"][2],
+            "s_visc": lambda v: sum(v["stresses"][3], np.zeros_like(v["lam"])),
+            "rate": rate,
+            "lam3": lambda v: mode.thickness_stretch(v["lam"]),
+            "ones": lambda v: np.ones_like(v["lam"]),
+            # the outputs (OUTPUTS)
+            "time_s": lambda v: t, "stretch": lambda v: v["lam"], "stretch_rate_per_s": lambda v: v["rate"],
+            "thickness_stretch": lambda v: v["lam3"],
+            "thickness_m": lambda v: mech.H * v["lam3"],
+            "area_m2": lambda v: mech.L0 * mech.W0 * mode.area_stretch(v["lam"]),
+            "source_voltage_V": lambda v: v["vs"],
+            "terminal_voltage_V": lambda v: v["line"]["V_tab"] + v["r1"] * v["i0"],
+            "current_A": lambda v: v["i0"], "charge_C": lambda v: sysm.C0 * v["U"].sum(axis=1),
+            "capacitance_F": lambda v: mech.capacitance(v["lam"]) * v["line"]["W_mean"],
+            "electrode_resistance_ohm": lambda v: v["R_line"],
+            "sheet_resistance_ohm_per_sq": lambda v: v["R_sq"] * v["ones"],
+            "far_end_voltage_V": lambda v: v["line"]["V_far"], "mean_square_voltage_V2": lambda v: v["line"]["mean_v2"],
+            "maxwell_stress_Pa": lambda v: v["s_e"], "elastic_stress_Pa": lambda v: v["s_el"],
+            "viscous_stress_Pa": lambda v: v["s_visc"],
+            "load_stress_Pa": lambda v: v["s_load"] * v["ones"],
+            "reaction_force_N": lambda v: ((v["s_el"] + v["s_visc"] - v["s_e"]) * mech.face_area if sysm.prescribed
+                                           else 0.0 * v["ones"]),
+            "electrostatic_energy_J": lambda v: 0.5 * sysm.C0 * v["line"]["sum_UV"],
+            "elastic_energy_J": lambda v: mb.elastic_energy(v["lam"], v["xi"]) * v["ones"],
+            "kinetic_energy_J": lambda v: mech.kinetic_energy(v["w"]) if v["w"] is not None else 0.0 * v["ones"],
         }
         for k in range(sysm.K):
-            lazy[f"viscous_stretch_{k}"] = lambda k=k: xi[k]
-        return {n: np.asarray(lazy[n](), float) for n in names}
+            recipes[f"viscous_stretch_{k}"] = lambda v, k=k: v["xi"][k]
+        return _Once(recipes, outputs=self.available())
 
     # -- energy ledger (MODEL.md section 9) ---------------------------------------------------------------
     def ledger(self) -> dict:

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from sksundae.ida import IDA
 
 from . import kernel
 from .circuit import mna
@@ -515,6 +514,8 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     rows.add(0.0, y, yp, system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
+    from sksundae.ida import IDA  # lazy: it imports scipy.optimize and scipy.sparse, ~0.4 s (issue 12 item 5)
+
     wall0 = time.perf_counter()
     solver = None if log.stopped else IDA(resfn, **options)
     for a, b in zip(edges[:-1], edges[1:]):

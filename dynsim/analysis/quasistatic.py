@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from ..errors import SceneError
 from ..kinematics import gent_lock_stretch
@@ -104,7 +103,12 @@ def _fold_points(mech: Mechanics, lam: np.ndarray) -> list[float]:
     f = mech.voltage_squared_slope
     slope = f(lam)
     brackets = [(lam[i], lam[i + 1]) for i in np.nonzero(slope[:-1] * slope[1:] < 0)[0]]
-    for i in np.nonzero((slope[1:-1] < slope[:-2]) & (slope[1:-1] < slope[2:]) & (slope[1:-1] > 0))[0] + 1:
+    minima = np.nonzero((slope[1:-1] < slope[:-2]) & (slope[1:-1] < slope[2:]) & (slope[1:-1] > 0))[0] + 1
+    if not brackets and not minima.size:  # a monotonic curve: no fold, and no need of scipy.optimize
+        return []
+    from scipy.optimize import brentq, minimize_scalar  # lazy: ~0.3 s to import (issue 12 item 5)
+
+    for i in minima:
         m = minimize_scalar(f, bounds=(lam[i - 1], lam[i + 1]), method="bounded", options={"xatol": 1e-13})
         if m.fun < 0:
             brackets += [(lam[i - 1], m.x), (m.x, lam[i + 1])]
@@ -192,6 +196,8 @@ def _snap_target(mech: Mechanics, lam_min: float, phi_c: float, grid: np.ndarray
         where = "Gent lock" if math.isfinite(mech.lock_stretch) else f"stretch {grid[-1]:.3g} (neo-Hookean: no lock)"
         return Snap(stretch=None, voltage_V=phi_c,
                     reason=f"no stable state below the {where}: the film thins until it breaks down")
+    from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
+
     j = up[0]
     lo = beyond[j - 1] if j > 0 else lam_min
     lam_s = brentq(g, lo, beyond[j], xtol=1e-14, rtol=1e-13)

@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..errors import SceneError
 from .spec import (CLEARED_AREA_REF_M2, CLEARED_AREA_SHEET_RESISTANCE_REF_OHM_PER_SQ, CLEARING_ENERGY_REF_J,
@@ -190,6 +189,8 @@ class RCSpike:
         tau = self.time_constant_s
         if self.isolated:
             return -0.5 * tau * math.log1p(-energy_J / total)
+        from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
+
         hi = tau
         while float(self.energy_J(hi)) < energy_J:
             hi *= 2.0
