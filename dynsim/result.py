@@ -92,6 +92,10 @@ class TransientResult:
             self._cache[name] = self._table[name]
         return self._cache[name]
 
+    def __getstate__(self) -> dict:
+        # the table of intermediates holds closures, which do not pickle; it is rebuilt when next needed
+        return {**self.__dict__, "_table": None}
+
     def segment_voltages_V(self) -> np.ndarray:
         """Voltage of every electrode segment at every output time, shape (times, N) [V]; column 0 is at
         the tab. ``v_j = u_j c(lam0) / c(lam)`` (docs/model.md G)."""
