@@ -19,12 +19,12 @@ H, L0, EPS_R = 50e-6, 0.02, 3.0
 
 
 def film(breakdown: dict, drive: dict, t_end: float, segments: int = 1, sheet: float = 0.0, rtol: float = 1e-8,
-         length: float = L0) -> Scene:
+         length: float = L0, law: str = "constant") -> Scene:
     """A clamped film (stretch 1) on a Thevenin drive with a weak-spot population."""
     return Scene.from_dict({
         "device": {"mode": "equibiaxial", "layer_thickness_m": H, "length_m": length, "width_m": length},
         "elastomer": {"shear_modulus_Pa": 1e5, "relative_permittivity": EPS_R},
-        "electrodes": {"sheet_resistance_ohm_per_sq": sheet},
+        "electrodes": {"sheet_resistance_ohm_per_sq": sheet, "law": law},
         "load": {"kind": "clamp", "stretch": 1.0},
         "drive": drive,
         "breakdown": {"enabled": True, **breakdown},
@@ -101,14 +101,18 @@ def test_the_ledger_closes_across_spikes_on_a_resistive_line():
 
 @pytest.mark.parametrize("thickness_m, hard", [(20e-9, False), (2e-6, True)])
 def test_thin_electrodes_self_clear_and_thick_ones_fail_hard(thickness_m, hard):
-    """The stated criterion (docs/breakdown.md): a channel clears iff it dissipates U_c ~ t_e**2 within the
-    clearing time; a 2 um electrode needs 0.1 J, far above the segment's energy: hard breakdown, the run
-    stops with the event."""
-    sc, r, sp = first_spike(electrode_thickness_m=thickness_m)
+    """A percolating electrode (1 kohm/sq at rest): the stated criterion (docs/breakdown.md) clears a channel iff
+    it dissipates U_c ~ t_e**2 within the clearing time; a 2 um electrode needs 0.1 J, far above the
+    segment's energy: hard breakdown, and the run stops with the event."""
+    sc = film({"E0_V_per_m": 60e6, "beta": 10.0, "seed": 3, "electrode_thickness_m": thickness_m}, RAMP, 1e-3,
+              sheet=1e3, law="percolation")
+    r = Simulation(sc).run()
+    sp = r.solution.breakdown["spikes"][0]
     C = EPS0 * EPS_R * L0 * L0 / H
     v0 = sp["local_field_V_per_m"] * H
     vs = 6000.0 * sp["time_s"] / 1e-3
-    expected = clearing_outcome(RCSpike(C, v0, sc.breakdown.channel_resistance_ohm, vs, 1e6),
+    R_f = 1e6 + r["electrode_resistance_ohm"][0] / 2  # the source's resistance and the first link of the line
+    expected = clearing_outcome(RCSpike(C, v0, sc.breakdown.channel_resistance_ohm, vs, R_f),
                                 clearing_energy_J(sc.breakdown), sc.breakdown.clearing_time_s)
     assert expected.soft is (not hard)
     assert sp["hard"] is hard
@@ -118,6 +122,7 @@ def test_thin_electrodes_self_clear_and_thick_ones_fail_hard(thickness_m, hard):
         assert sp["energy_J"] == pytest.approx(expected.energy_within_clearing_time_J, rel=1e-4)
     else:
         assert "hard_breakdown" not in names and not r.solution.stopped_early
+        assert sp["cleared_area_m2"] > 0.0
 
 
 def test_a_proof_test_leaves_no_spike_below_its_field():
