@@ -163,9 +163,7 @@ class TransientResult:
 
         def vs(v):
             if sysm.circuit is not None:  # the circuit drives the port: its voltage and current are states
-                from .simulation import kernel_port_voltage
-
-                return kernel_port_voltage(sysm, Y)
+                return sysm.port_voltage(Y)
             return np.array([sysm.waveform(tj) for tj in t])
 
         def i0(v):

@@ -39,14 +39,6 @@ def _driver_model(scene: Scene):
         f"{err:.2g} of the reference peak (docs/circuits.md section 8)", err, "tab voltage of the reference peak"), True
 
 
-def kernel_port_voltage(system: DeaSystem, y: np.ndarray):
-    """v(tab) - v(ret) of a circuit's actuator port in state(s) ``y`` [V]."""
-    _, tab, ret = system.port_indices
-    y = np.asarray(y)
-    v = y[..., tab] if tab >= 0 else 0.0
-    return v - (y[..., ret] if ret >= 0 else 0.0)
-
-
 class Simulation:
     """Build the DAE of ``scene`` once; :meth:`run` integrates it with IDA."""
 
@@ -79,7 +71,7 @@ class Simulation:
     def _terminal_voltage(self, t, y):
         s = self.system
         if s.circuit is not None:
-            return float(kernel_port_voltage(s, y))
+            return float(s.port_voltage(y))
         lam, _, _, u = s._unpack(y)
         el = s._electrical(t, lam, u)
         return el["v"][0] + el["r1"] * el["I"][0]

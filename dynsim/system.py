@@ -339,6 +339,12 @@ class DeaSystem:
              "D_breakdown": 0.0}  # the blocks have no breakdown channels: the kernel is their only statement
         return np.array([p[k] for k in self.ledger_names])
 
+    def port_voltage(self, y: np.ndarray):
+        """v(tab) - v(ret) of a drive circuit's actuator port in state(s) ``y`` (rows) [V]."""
+        _, tab, ret = self.port_indices
+        y = np.asarray(y)
+        return (y[..., tab] if tab >= 0 else 0.0) - (y[..., ret] if ret >= 0 else 0.0)
+
     # -- breakdown channels (MODEL.md section 8) ---------------------------------------------------------------
     def set_channel(self, segment: int, conductance_S: float) -> None:
         """A breakdown channel across ``segment`` (0: none), read by the compiled rows."""
