@@ -22,14 +22,20 @@ def plot_loops(result, cycles: list):
     x = mech.mode.multiplicity * mech.L0 * result["stretch"]
     for k, cy in enumerate(cycles):
         idx = (t >= cy.start_s) & (t <= cy.stop_s)
-        ax_vq.plot(q[idx] * 1e6, v[idx] / 1e3, lw=1, label=f"cycle {k + 1}: {cy.vq_loop_area_J * 1e3:.3g} mJ in")
-        ax_fx.plot(x[idx] * 1e3, F[idx], lw=1, label=f"cycle {k + 1}: {cy.fx_loop_area_J * 1e3:.3g} mJ")
+        # a path that does not return to its start (a run without a period, a film still creeping) is not a
+        # loop: its integral is the energy along the path, and the label says so
+        qi, xi = q[idx], x[idx]
+        closed = abs(qi[-1] - qi[0]) <= 0.01 * max(np.ptp(qi), 1e-300) and \
+            abs(xi[-1] - xi[0]) <= 0.01 * max(np.ptp(xi), 1e-300)
+        name = f"cycle {k + 1}" if closed else f"{cy.start_s * 1e3:.3g}-{cy.stop_s * 1e3:.3g} ms (open path)"
+        ax_vq.plot(qi * 1e6, v[idx] / 1e3, lw=1, label=f"{name}: int v dQ = {cy.vq_loop_area_J * 1e3:.3g} mJ")
+        ax_fx.plot(xi * 1e3, F[idx], lw=1, label=f"{name}: int F dx = {cy.fx_loop_area_J * 1e3:.3g} mJ")
     ax_vq.set_xlabel("charge [uC]")
     ax_vq.set_ylabel("terminal voltage [kV]")
-    ax_vq.set_title("V-Q loop at the terminals")
+    ax_vq.set_title("V-Q at the terminals (area: electrical energy in)")
     ax_fx.set_xlabel("load displacement m L0 lambda [mm]")
     ax_fx.set_ylabel("load force [N]")
-    ax_fx.set_title("F-x loop of the load")
+    ax_fx.set_title("F-x of the load (area: work on the load)")
     for ax in (ax_vq, ax_fx):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
