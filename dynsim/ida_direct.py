@@ -3,9 +3,13 @@
 scikit-sundae calls a Python function for every residual, Jacobian and root evaluation and returns to Python
 at every output time: about 6 us of every 9 us IDA step on the benchmark scene (STACK-NOTES 15). Here the
 same IDA (the same library file) runs with numba ``@cfunc`` callbacks over :mod:`dynsim.kernel`
-(:func:`dynsim.kernel.ida_callbacks`) and a compiled ``nogil`` output loop, so a segment never returns to
-Python. The options, the restarts and the callbacks' arithmetic are those of :func:`dynsim.solve.integrate`,
-so the trajectory is the same to the bit (``tests/test_ida_direct.py`` demands it).
+(:func:`dynsim.kernel.ida_callbacks`) and compiled ``nogil`` loops (IDA_ONE_STEP on the step grid, with the
+electrode-memory update and the row thinning; IDA_NORMAL to output times), so an interval returns to Python
+only at its end and at roots. :func:`integrate` takes the arguments of :func:`dynsim.solve.integrate` and
+returns its :class:`~dynsim.solve.Solution`: the options, the call sequence, the restarts, the rows, the event
+log and the callbacks' arithmetic are the reference path's, so the result is the same to the bit
+(``tests/test_ida_direct.py`` demands it). :meth:`dynsim.simulation.Simulation.run` uses it wherever
+:func:`available_for` accepts the system (:func:`select`; ``DYNSIM_SOLVER=scikit`` forces scikit-sundae).
 
 - The libraries: ``scikit_sundae.libs/libsundials_core-<hash>.so*`` and ``libsundials_ida-<hash>.so*``
   beside the ``sksundae`` package (the ida library carries its own serial vector and dense and band
@@ -15,8 +19,11 @@ so the trajectory is the same to the bit (``tests/test_ida_direct.py`` demands i
   on any mismatch. :func:`available` says whether the path can be used and why not.
 - Tested with scikit-sundae 1.2.0 (SUNDIALS 7.9.0, 32-bit ``sunindextype``): pin ``scikit-sundae>=1.2,<1.3``.
 - :func:`available_for` says which systems the path supports (the drive waveforms with a compiled twin, no
-  prescribed history, no electrode-memory stepping, compiled events only); everything else runs on
-  scikit-sundae.
+  prescribed history, no drive circuit or breakdown, compiled events: Gent lock, percolation, pull-in);
+  everything else runs on scikit-sundae.
+- One possible difference, not met on any scene tested: a non-finite residual makes the compiled residual
+  return 1 (recoverable: IDA retries a smaller step), where scikit-sundae hands IDA the NaNs; a run whose
+  Newton iterates leave the physical domain and recover may then take other steps.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from . import kernel as K
+from . import solve as S
 from .errors import SolverError
 
 IDA_NORMAL = 1
@@ -253,8 +261,8 @@ def available_for(system, event_policy: dict | None = None, pull_in_stretch: flo
         return Verdict(False, f"drive.waveform = {w!r} has no compiled twin")
     if system.prescribed and len(system._lam_t) > 1:
         return Verdict(False, "a prescribed stretch history is not compiled (a clamp is)")
-    if system.needs_step_hook:
-        return Verdict(False, "the electrode's remembered maximum stretch needs a per-step update")
+    if system.circuit is not None or system.breakdown is not None:
+        return Verdict(False, "a drive circuit or soft breakdown switches: it runs on dynsim.switched")
     names = _event_names(system, event_policy, pull_in_stretch)
     missing = [nm for nm in names if nm not in K.ROOT_CODES]
     if missing:
@@ -262,6 +270,31 @@ def available_for(system, event_policy: dict | None = None, pull_in_stretch: flo
     if len(names) > K.MAX_ROOTS:
         return Verdict(False, f"{len(names)} events, at most {K.MAX_ROOTS} compiled")
     return Verdict(True)
+
+
+#: The environment variable that chooses the solve path of :meth:`dynsim.simulation.Simulation.run` when its
+#: ``solver`` keyword is not given: ``auto`` (default: compiled where :func:`available_for` accepts the
+#: system, else scikit-sundae), ``scikit`` (always scikit-sundae: the reference path), ``compiled`` (the
+#: compiled path, a ValueError with the reason where it cannot run).
+SOLVER_ENV = "DYNSIM_SOLVER"
+SOLVERS = ("auto", "compiled", "scikit")
+
+
+def select(system, event_policy: dict | None, pull_in_stretch: float | None, solver: str | None = None):
+    """The integrate function for ``system``: :func:`integrate` or :func:`dynsim.solve.integrate`, chosen by
+    ``solver`` (one of SOLVERS; None: the environment variable SOLVER_ENV, default ``auto``)."""
+    choice = (solver if solver is not None else os.environ.get(SOLVER_ENV, "auto") or "auto").strip().lower()
+    if choice not in SOLVERS:
+        where = "solver" if solver is not None else SOLVER_ENV
+        raise ValueError(f"{where} = {choice!r}: expected one of {', '.join(SOLVERS)}")
+    if choice == "scikit":
+        return S.integrate
+    verdict = available_for(system, event_policy, pull_in_stretch)
+    if verdict:
+        return integrate
+    if choice == "compiled":
+        raise ValueError(f"the compiled IDA path cannot run this system: {verdict.reason}")
+    return S.integrate
 
 
 def _event_names(system, event_policy, pull_in_stretch) -> list[str]:
@@ -325,11 +358,96 @@ def _drive_outputs(fn, mem, tout, k, Y, YP, vy, vyp, tret):
     return k, flag
 
 
+# the stepping loop's state: int64 iv[...] and float64 fv[...] slots
+(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WSTEPS, I_WLIMIT, I_REPEATS, I_J) = range(9)
+(F_T, F_LASTFIX, F_WSTART, F_WINDOW) = range(4)
+RC_STALLED, RC_TOO_MUCH_WORK = -1001, -1002  # the loop's own failures (solve._interval_stepping's)
+_STRIDE_CAP = 2**62
+
+
+@njit(cache=True, nogil=True)
+def _last_row_time(fv, ft, nfree):
+    return max(fv[F_LASTFIX], ft[nfree - 1]) if nfree > 0 else fv[F_LASTFIX]
+
+
+@njit(cache=True, nogil=True)
+def _offer(t, y, yp, lam, ft, fy, fyp, flam, fidx, iv, fv):
+    """``solve._Rows.offer`` on preallocated arrays: an accepted step is held if its index falls on the stride;
+    above twice the limit every other held step is dropped and the stride doubles."""
+    iv[I_COUNT] += 1
+    nfree = iv[I_NFREE]
+    if iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, nfree):
+        return
+    ft[nfree], flam[nfree], fidx[nfree] = t, lam, iv[I_COUNT]
+    fy[nfree, :] = y
+    fyp[nfree, :] = yp
+    nfree += 1
+    while nfree > 2 * iv[I_LIMIT] and iv[I_STRIDE] < _STRIDE_CAP:
+        iv[I_STRIDE] *= 2
+        kept = 0
+        for k in range(nfree):
+            if fidx[k] % iv[I_STRIDE] == 0:
+                if kept != k:
+                    ft[kept], flam[kept], fidx[kept] = ft[k], flam[k], fidx[k]
+                    fy[kept, :] = fy[k]
+                    fyp[kept, :] = fyp[k]
+                kept += 1
+        nfree = kept
+    iv[I_NFREE] = nfree
+
+
+@njit(cache=True, nogil=True)
+def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy, fyp, flam, fidx, iv, fv,
+                 scal, il, hook, keep):
+    """``solve._interval_stepping`` in compiled code: IDA_ONE_STEP towards the stop time ``b``, each step into
+    ``ys``, ``yps``; the outputs ``outs`` inside a step interpolated by IDA (IDA_NORMAL) into rows of ``oy``,
+    ``oyp`` (``iv[I_J]`` the next); the remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
+    (``hook``); the steps offered to the free rows (``keep``). Returns at a root (2), at ``b`` (its flag), at
+    a failure (IDA's flag, RC_STALLED, RC_TOO_MUCH_WORK); ``fv[F_T]`` is the last accepted step's time."""
+    while True:
+        _set_array_pointer(fn[1], ys.ctypes.data, vy)
+        _set_array_pointer(fn[1], yps.ctypes.data, vyp)
+        lam_before = scal[K.S_LAM_MAX]
+        flag = _ida_solve(fn[0], mem, b, tret.ctypes.data, vy, vyp, 2)  # IDA_ONE_STEP
+        if flag < 0:
+            return flag
+        t_new = tret[0]
+        while iv[I_J] < len(outs) and outs[iv[I_J]] <= t_new:
+            j = iv[I_J]
+            _set_array_pointer(fn[1], oy[j].ctypes.data, vy)
+            _set_array_pointer(fn[1], oyp[j].ctypes.data, vyp)
+            _ida_solve(fn[0], mem, outs[j], tret.ctypes.data + 8, vy, vyp, 1)  # interpolated: cannot fail
+            olam[j] = max(lam_before, oy[j, il] + scal[K.S_LAM0])
+            iv[I_J] += 1
+        if hook:
+            scal[K.S_LAM_MAX] = max(scal[K.S_LAM_MAX], ys[il] + scal[K.S_LAM0])
+        if flag == 2:
+            return flag
+        if t_new <= fv[F_T]:  # after an interpolated output IDA's one-step mode returns its internal time again
+            iv[I_REPEATS] += 1
+            if iv[I_REPEATS] > 2:
+                return RC_STALLED
+            continue
+        iv[I_REPEATS] = 0
+        iv[I_STEPS] += 1
+        if t_new - fv[F_WSTART] > fv[F_WINDOW]:
+            fv[F_WSTART] = t_new
+            iv[I_WSTEPS] = 0
+        iv[I_WSTEPS] += 1
+        if iv[I_WSTEPS] > iv[I_WLIMIT]:
+            return RC_TOO_MUCH_WORK
+        fv[F_T] = t_new
+        if t_new >= b:
+            return flag
+        if keep:
+            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fyp, flam, fidx, iv, fv)
+
+
 # -- the user-data table -----------------------------------------------------------------------------------
 class _UserData:
     """The ``void*`` table IDA hands to the callbacks; owns every array it points at."""
 
-    def __init__(self, system, lib: _Lib, band: int | None, events: list[str]):
+    def __init__(self, system, lib: _Lib, band: int | None, events: list[str], pull_in_stretch: float | None = None):
         s = system
         n = s.n
         self.dims = d = np.zeros(K.N_DIMS, np.int64)
@@ -346,6 +464,8 @@ class _UserData:
         self.vals = np.zeros(len(self.rows))
         d[K.D_N], d[K.D_NP], d[K.D_K], d[K.D_NS], d[K.D_NPAT] = n, len(self.P), s.K, len(self.S), len(self.rows)
         d[K.D_SLOT], d[K.D_BSLOT], d[K.D_IL] = lib.data_slot, lib.band_slot, s.iL
+        # the ledger rows' Newton entries: dense storage, not for an ideal source (solve._jacfn_factory)
+        d[K.D_Q0] = s.sQ.start if band is None and s.ledger and not s.ideal_source else -1
         dr = s.waveform.drive
         d[K.D_WAVE] = K.WAVE_CODES[dr.waveform]
         d[K.D_RATE] = s.ideal_source and s.ledger  # the only reader of dv_s/dt (DeaSystem._time_inputs)
@@ -370,6 +490,13 @@ class _UserData:
             sc[K.S_PERC_D], sc[K.S_PERC_A0] = sheet.D, mech.mode.area_stretch(sheet.lam_dep)
             sc[K.S_PERC_FLOOR] = 1e-4 ** (1.0 / sheet.t)  # blocks.electrode: R_sq risen 1e4 x
             sc[K.S_PERC_MEM] = bool(sheet.memory)
+        if "pull_in" in events:  # the constants as blocks.membrane and dynsim.mechanics combine them
+            sc[K.S_PI_LAM], sc[K.S_PI_FOLD] = pull_in_stretch, max(mech.voltage_squared(pull_in_stretch), 1.0)
+            sc[K.S_PI_C0], sc[K.S_PI_N] = s.c0, s.N
+            sc[K.S_MU_A], sc[K.S_MU_P], sc[K.S_TP] = mech.mu_a, mech.mu_p, mech.t_p_total / (mech.n * mech.H)
+            sc[K.S_SDEAD], sc[K.S_SIGMA], sc[K.S_KSPR] = mech.s_dead, mech.sigma_true, mech.k_spring
+            sc[K.S_KL0], sc[K.S_LAMSPR], sc[K.S_FACE] = mech.k_spring * mech.L0, mech.lam_spring, mech.face_area
+            sc[K.S_KE], sc[K.S_EDEN] = mech.kappa_c * mech.eps, 2.0 * mech.mode.multiplicity * mech.H**2
         d[K.D_NROOT] = len(events)
         for r, name in enumerate(events):
             d[K.D_ROOT + r] = K.ROOT_CODES[name]
@@ -389,11 +516,12 @@ class _UserData:
 class _Solver:
     """IDA with the options solve.integrate gives scikit-sundae, in the same call order; frees everything."""
 
-    def __init__(self, system, tol, storage, max_order, max_step, first_step, events, directions):
+    def __init__(self, system, tol, storage, max_order, max_step, first_step, events, directions,
+                 pull_in_stretch=None):
         self.lib = lib = load()
         self.n = n = system.n
         band = system.K + 2 if storage == "band" else None
-        self.ud = _UserData(system, lib, band, events)
+        self.ud = _UserData(system, lib, band, events, pull_in_stretch)
         self.ctx, self.mem = c_void_p(), c_void_p()
         self.vectors, self.A, self.LS = [], None, None
         ok = False
@@ -506,138 +634,246 @@ class _Solver:
 
 
 # -- the entry point ---------------------------------------------------------------------------------------
-def integrate_direct(system, t_end: float, tol, storage: str = "dense", max_order: int = 5,
-                     max_step: float = 0.0, first_step: float = 0.0, output_times: np.ndarray | None = None,
-                     y0: np.ndarray | None = None, yp0: np.ndarray | None = None,
-                     event_policy: dict[str, str] | None = None, pull_in_stretch: float | None = None,
-                     voltage_of=None, max_num_steps: int = MAX_NUM_STEPS):
-    """Integrate ``system`` from t = 0 to ``t_end`` [s] on the bundled IDA with compiled callbacks: the
-    trajectory that :func:`dynsim.solve.integrate` computes through scikit-sundae, to the bit.
+def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: dict[str, str] | None = None,
+              pull_in_stretch: float | None = None, max_order: int = 5, max_step: float = 0.0,
+              first_step: float = 0.0, voltage_of=None, output_times: np.ndarray | None = None,
+              y0: np.ndarray | None = None, max_outputs: int = 1000,
+              memory_limit_bytes: float = S.DEFAULT_MEMORY_LIMIT_BYTES, max_num_steps: int = MAX_NUM_STEPS):
+    """:func:`dynsim.solve.integrate` on the bundled IDA with compiled callbacks: the same parameters, the same
+    :class:`~dynsim.solve.Solution` (the same rows, the same trajectory to the bit, the same events and
+    failures). Raises ValueError (with :func:`available_for`'s reason) for a system it cannot run.
 
-    Parameters
-    ----------
-    system : DeaSystem
-        A system that :func:`available_for` accepts (else ValueError with its reason).
-    t_end : float
-        End time [s].
-    tol : dynsim.solve.Tolerances
-        ``rtol`` and per-state ``atol``.
-    storage : {'dense', 'band'}
-        As in :func:`dynsim.solve.integrate` (band keeps the entries within ``K + 2`` of the diagonal).
-    max_order, max_step, first_step
-        IDA's maximum BDF order, maximum step [s] and first step [s] (0: IDA's choice).
-    output_times : array or None
-        Times [s] of the returned rows (default: 1001 uniform samples); segment ends and events are added.
-    y0, yp0 : array or None
-        The start at t = 0 (default: :meth:`DeaSystem.initial_state`); without ``yp0`` the derivative is
-        ``system.rhs(0, y0) * mass``, as solve.integrate makes it.
-    event_policy : dict
-        ``{event name: 'stop' | 'flag' | 'off'}``; unnamed events stop.
-    pull_in_stretch : float or None
-        The stretch the pull-in event watches (no compiled pull-in yet: not None is refused).
-    voltage_of : callable or None
-        ``(t, y) -> terminal voltage [V]``, for the state in a SolverError.
-    max_num_steps : int
-        IDA's step limit per segment.
-
-    Returns
-    -------
-    t : (m,) array [s]
-    Y, YP : (m, n) arrays
-        The states and their derivatives at ``t``: the start, then per segment the outputs inside it and its
-        end (at a 'stop' event the last row is the state at the event).
-    stats : dict
-        ``steps``, ``residual_evaluations``, ``jacobian_evaluations`` (IDA's counters summed over the
-        segments), ``step_attempts`` (distinct residual times), ``segments``, ``restarts``,
-        ``wall_time_s``, ``stopped`` (a 'stop' event ended the run) and ``events``: one ``(name, t [s], y)``
-        per event met, in order.
-
-    Raises
-    ------
-    SolverError
-        IDA failed (with the time, the stretch and a hint), or the solution became non-finite.
+    The rows are made as solve.integrate makes them: by default IDA's accepted steps (IDA_ONE_STEP in a
+    compiled loop, :func:`_drive_steps`) thinned as ``solve._Rows`` thins them (:func:`_offer`); with
+    ``output_times``, IDA's interpolation there (IDA_NORMAL to each, :func:`_drive_outputs`), or, for an
+    electrode that remembers its maximum stretch, one step at a time with the outputs interpolated inside each
+    step. The start, every interval edge, every event and the stop are rows. ``stats`` also holds ``steps``
+    (IDA's count) where solve.integrate leaves it None, and ``solver = 'compiled'``.
     """
     verdict = available_for(system, event_policy, pull_in_stretch)
     if not verdict:
         raise ValueError(f"the compiled IDA path cannot run this system: {verdict.reason}")
     policy = dict(event_policy or {})
-    names, _, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
-    stops = [policy.get(nm, "stop") == "stop" for nm in names]
+    names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     mass = system.mass
+    stepping = output_times is None or system.needs_step_hook
+    S._refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
+    edges = np.array([0.0, *system.breakpoints(t_end), t_end])
+    outs = None if output_times is None else S._clear_times(output_times, edges, t_end)
     if y0 is None:
         y, yp = system.initial_state()
     else:
         y = np.array(y0, float)
-        yp = system.rhs(0.0, y) * mass if yp0 is None else np.array(yp0, float)
-    edges = [0.0, *system.breakpoints(t_end), t_end]
-    outs = np.linspace(0.0, t_end, 1001) if output_times is None else np.asarray(output_times, float)
-    spans = [(a, b, np.array([a, *outs[(outs > a) & (outs < b)], b])) for a, b in zip(edges[:-1], edges[1:])
-             if b - a > 0.0]
-    rows = 1 + sum(len(tspan) - 1 for _, _, tspan in spans)
-    T, Y, YP = np.empty(rows), np.empty((rows, system.n)), np.empty((rows, system.n))
-    T[0], Y[0], YP[0] = 0.0, y, yp
+        yp = system.consistent_derivative(0.0, y)
+    log = S._EventLog(system, names, g, dirs, policy, voltage_of, t_end)
+    rows = _StepRows(system.n, max_outputs - len(edges) if output_times is None else 0) if stepping else S._Rows(0)
+    rows.add(0.0, y, yp, system.lam_max)
+    log.check_start(0.0, y)
     stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
-    events: list[tuple[str, float, np.ndarray]] = []
-    stopped = False
     wall0 = time.perf_counter()
-    solver = _Solver(system, tol, storage, max_order, max_step, first_step, names, dirs)
-    solver.max_num_steps = max_num_steps
-    tret = np.zeros(1)
-    row = 0  # the last row written
+    solver = None
     try:
-        lib, mem = solver.lib, solver.mem.value
-        for a, b, tspan in spans:
+        if not log.stopped:
+            solver = _Solver(system, tol, storage, max_order, max_step, first_step, names, dirs, pull_in_stretch)
+            solver.max_num_steps = max_num_steps
+            solver.stops = [policy.get(nm, "stop") == "stop" for nm in names]
+        for a, b in zip(edges[:-1], edges[1:]):
+            if log.stopped:
+                break
+            if b - a <= 0.0:
+                continue
             stats["integration_intervals"] += 1
             if a > 0.0:
                 stats["restarts"] += 1
-                y = Y[row]
                 yp = system.rhs(a, y) * mass  # consistent derivative after the corner (solve.integrate)
+            inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
             solver.start(a, y, yp)
-            solver._check(lib.IDASetStopTime(solver.mem, b), "IDASetStopTime")
-            # rows row+1 .. row+len(tspan)-1 hold tspan[1:]: a window whose row 0 is the segment's start
-            window_t, window_y, window_yp = tspan, Y[row:row + len(tspan)], YP[row:row + len(tspan)]
-            k = 1
-            while True:
-                k, flag = _drive_outputs(lib.fn, mem, window_t, k, window_y, window_yp, solver.vy,
-                                         solver.vyp, tret)
-                if flag < 0:
-                    raise _failure(system, solver, flag, float(tret[0]), window_y[k], voltage_of)
-                if flag != IDA_ROOT_RETURN:
-                    break
-                fired = [r for r, hit in enumerate(solver.root_info()) if hit]
-                events += [(names[r], float(tret[0]), window_y[k].copy()) for r in fired]
-                if any(stops[r] for r in fired):  # the row holds the state at the event: keep it, end here
-                    T[row + k] = tret[0]
-                    k += 1
-                    stopped = True
-                    break
-            last = k - 1 if stopped else k  # rows before it hold the output times (IDA returns them exactly)
-            T[row + 1:row + last] = tspan[1:last]
-            lib.IDAClearStopTime(solver.mem)
-            stats["steps"] += solver.counter("NumSteps")
+            solver._check(solver.lib.IDASetStopTime(solver.mem, b), "IDASetStopTime")
+            try:
+                if stepping:
+                    y, yp, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
+                                                      outs is None, (max_num_steps, t_end / max(max_outputs, 1)))
+                else:
+                    y, yp = _interval_batch(solver, system, a, b, y, yp, inside, rows, log)
+                    steps = solver.counter("NumSteps")
+            except S._IdaFailure as exc:
+                raise S._failure(system, exc.flag, str(exc), exc.t, exc.y, voltage_of,
+                                 (a, b, float(solver.ud.scal[K.S_LAST_T]))) from None
+            solver.lib.IDAClearStopTime(solver.mem)
+            stats["steps"] += steps
             stats["residual_evaluations"] += solver.counter("NumResEvals")
             stats["jacobian_evaluations"] += solver.counter("NumJacEvals")
-            row += k - 1
-            if stopped:
-                break
     finally:
-        step_attempts = int(solver.ud.cnt[K.C_TDISTINCT])
-        solver.free()
-    stats.update(wall_time_s=time.perf_counter() - wall0, step_attempts=step_attempts, stopped=stopped,
-                 events=events)
-    T, Y, YP = T[:row + 1], Y[:row + 1], YP[:row + 1]
-    if not np.isfinite(Y.sum()) and not np.all(np.isfinite(Y)):
-        bad = int(np.argmax(~np.all(np.isfinite(Y), axis=1)))
-        raise SolverError("the solution became non-finite", float(T[bad]),
-                          {"stretch": float(Y[max(bad - 1, 0), system.iL] + system.lam0)},
-                          "the state left its physical domain; tighten rtol or check the events")
-    return T, Y, YP, stats
+        stats["step_attempts"] = int(solver.ud.cnt[K.C_TDISTINCT]) if solver is not None else 0
+        last_res_t = float(solver.ud.scal[K.S_LAST_T]) if solver is not None else 0.0
+        if solver is not None:
+            solver.free()
+    stats["wall_time_s"] = time.perf_counter() - wall0
+    stats["solver"] = "compiled"
+    ts_arr, ys_arr, yps_arr, lmax_arr = rows.arrays()
+    stats["output_rows"] = len(ts_arr)
+    if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):
+        bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
+        good = max(bad - 1, 0)
+        raise SolverError("the solution became non-finite", float(ts_arr[bad]),
+                          {"stretch": float(ys_arr[good, system.iL] + system.lam0)},
+                          S._drive_hint(system, (float(ts_arr[good]), float(ts_arr[bad]), last_res_t))
+                          or "the state left its physical domain; tighten rtol or check the events")
+    return S.Solution(ts_arr, ys_arr, yps_arr, lmax_arr, log.events, stats, log.stopped)
 
 
-def _failure(system, solver: _Solver, flag: int, t: float, y: np.ndarray, voltage_of) -> SolverError:
-    name = solver.lib.IDAGetReturnFlagName(flag)
-    name = name.decode() if name else f"flag {flag}"
-    state = {"stretch": float(y[system.iL] + system.lam0)}
-    if voltage_of is not None:
-        state["terminal_voltage_V"] = float(voltage_of(t, y))
-    return SolverError(f"IDA failed: {name} (status {flag})", t, state, _HINTS.get(flag, "see the SUNDIALS message"))
+def integrate_direct(system, t_end: float, tol, **kwargs):
+    """:func:`integrate` as arrays ``(t [s], y, yp, stats)`` (for benchmarks/bench_work_precision.py)."""
+    sol = integrate(system, t_end, tol, **kwargs)
+    return sol.t, sol.y, sol.yp, sol.stats
+
+
+def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log):
+    """``solve._interval_batch``: IDA_NORMAL to each output time inside [a, b] and to b, the rows written by
+    IDA in place; a root of a 'stop' event ends the interval at the root (scikit-sundae's terminal events),
+    a flagged one is a row between the outputs. Returns the state at the interval's last row."""
+    lib, mem = solver.lib, solver.mem.value
+    tspan = np.array([a, *inside, b])
+    T, Y, YP = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), system.n))
+    Y[0], YP[0] = y, yp
+    tret = np.zeros(1)
+    lam = system.lam_max
+    roots = []  # (t, y, yp, fired) of every root met
+    k = 1
+    while True:
+        k, flag = _drive_outputs(lib.fn, mem, tspan, k, Y, YP, solver.vy, solver.vyp, tret)
+        if flag < 0:
+            raise S._IdaFailure(int(flag), S.IDA_FLAGS.get(int(flag), ("", f"IDA flag {flag}", ""))[1],
+                                float(tret[0]), Y[k].copy())
+        if flag != IDA_ROOT_RETURN:
+            break
+        fired = [r for r, hit in enumerate(solver.root_info()) if hit]
+        roots.append((float(tret[0]), Y[k].copy(), YP[k].copy(), fired))
+        if any(solver.stops[r] for r in fired):  # a terminal event: its state is the interval's last row
+            T[k] = tret[0]
+            k += 1
+            break
+    T, Y, YP = T[:k], Y[:k], YP[:k]
+    recorded = [(t_ev, y_ev, yp_ev) for t_ev, y_ev, yp_ev, fired in roots
+                if any([log._report(r, t_ev, y_ev) for r in fired])]
+    if len(inside) == 0:  # solve._interval_batch's two-point span: the event rows, then the end
+        for t_ev, y_ev, yp_ev in recorded:
+            rows.add(t_ev, y_ev, yp_ev, lam)
+        rows.add(float(T[-1]), Y[-1], YP[-1], lam)
+        return Y[-1], YP[-1]
+    rows.add_block(T, Y, YP, np.full(len(T), lam))
+    for t_ev, y_ev, yp_ev in recorded:  # flagged events between outputs (a stop event is the last row)
+        if t_ev not in T:
+            rows.add_between(t_ev, y_ev, yp_ev, lam)
+    return Y[-1], YP[-1]
+
+
+def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
+                       keep_steps: bool, budget: tuple[int, float]):
+    """``solve._interval_stepping``: the compiled loop :func:`_drive_steps` between roots; the roots, the rows
+    at them and at ``b`` here. Returns the state at the end and the number of accepted steps."""
+    lib, mem, ud = solver.lib, solver.mem.value, solver.ud
+    n = system.n
+    ys, yps, tret = np.empty(n), np.empty(n), np.zeros(2)
+    oy, oyp, olam = np.empty((len(inside), n)), np.empty((len(inside), n)), np.empty(len(inside))
+    iv, fv = rows.iv, rows.fv
+    iv[I_STEPS] = iv[I_WSTEPS] = iv[I_REPEATS] = iv[I_J] = 0
+    iv[I_WLIMIT] = budget[0]
+    fv[F_T] = fv[F_WSTART] = a
+    fv[F_WINDOW] = budget[1]
+    hook = bool(system.needs_step_hook)
+    j_done = 0
+    while True:
+        flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, olam,
+                            rows.ft, rows.fy, rows.fyp, rows.flam, rows.fidx, iv, fv, ud.scal, system.iL, hook,
+                            keep_steps)
+        system.lam_max = float(ud.scal[K.S_LAM_MAX])  # the Python side (restarts, events) sees the memory
+        for j in range(j_done, int(iv[I_J])):
+            rows.add(float(inside[j]), oy[j], oyp[j], float(olam[j]))
+        j_done = int(iv[I_J])
+        if flag < 0:
+            if flag == RC_STALLED:
+                raise S._IdaFailure(-3, "the step size fell below the rounding of the time", float(fv[F_T]), ys.copy())
+            if flag == RC_TOO_MUCH_WORK:
+                raise S._IdaFailure(-1, S.IDA_FLAGS[-1][1], float(fv[F_T]), ys.copy())
+            raise S._IdaFailure(int(flag), S.IDA_FLAGS.get(int(flag), ("", f"IDA flag {flag}", ""))[1],
+                                float(tret[0]), ys.copy())
+        if flag == IDA_ROOT_RETURN:
+            t_ev = float(tret[0])
+            fired = [r for r, hit in enumerate(solver.root_info()) if hit]
+            if any([log._report(r, t_ev, ys) for r in fired]):
+                rows.add(t_ev, ys, yps, system.lam_max)
+            if log.stopped:
+                return ys.copy(), yps.copy(), int(iv[I_STEPS])
+            continue
+        rows.add(b, ys, yps, system.lam_max)  # the loop returned at b
+        return ys.copy(), yps.copy(), int(iv[I_STEPS])
+
+
+class _StepRows:
+    """``solve._Rows`` of the stepping path: the rows always kept (start, edges, events, outputs) in a list,
+    IDA's accepted steps in preallocated arrays that :func:`_offer` thins in compiled code (at most
+    ``2 limit + 1`` held); :meth:`arrays` picks ``limit`` of them evenly and merges, as ``_Rows.arrays``."""
+
+    def __init__(self, n: int, limit: int):
+        limit = max(int(limit), 0)
+        cap = 2 * limit + 1
+        self.fixed: list[tuple] = []
+        self.ft, self.flam, self.fidx = np.empty(cap), np.empty(cap), np.zeros(cap, np.int64)
+        self.fy, self.fyp = np.empty((cap, n)), np.empty((cap, n))
+        self.iv, self.fv = np.zeros(9, np.int64), np.zeros(4)
+        self.iv[I_STRIDE], self.iv[I_LIMIT] = 1, limit
+        self.fv[F_LASTFIX] = -np.inf
+
+    def add(self, t, y, yp, lam_max) -> None:
+        """A row always kept; one at or before the last row's time is not (``_Rows.add``)."""
+        if t > _last_row_time(self.fv, self.ft, int(self.iv[I_NFREE])):
+            self.fixed.append((t, np.array(y, float), np.array(yp, float), lam_max))
+            self.fv[F_LASTFIX] = t
+
+    def arrays(self):
+        """(t, y, yp, lam_max) of the rows in time order: the picked steps and the kept rows merged in place in
+        the step buffer where it holds them all (no second copy of the rows: the memory solve.memory_estimate
+        budgets), else in new arrays."""
+        nfree, limit = int(self.iv[I_NFREE]), int(self.iv[I_LIMIT])
+        pick = np.arange(nfree)
+        if nfree > limit:
+            pick = np.unique(np.round(np.linspace(0, nfree - 1, limit)).astype(np.int64))
+        n = self.fy.shape[1]
+        xt = np.array([r[0] for r in self.fixed], float)
+        xy = np.array([r[1] for r in self.fixed], float).reshape(-1, n)
+        xyp = np.array([r[2] for r in self.fixed], float).reshape(-1, n)
+        xlam = np.array([r[3] for r in self.fixed], float)
+        self.fixed = []
+        m = len(pick) + len(xt)
+        if m <= len(self.ft):
+            dest = (self.ft, self.fy, self.fyp, self.flam)
+        else:
+            dest = (np.empty(m), np.empty((m, n)), np.empty((m, n)), np.empty(m))
+        _merge_rows(self.ft, self.fy, self.fyp, self.flam, pick, xt, xy, xyp, xlam, *dest)
+        return tuple(a[:m] for a in dest)
+
+
+@njit(cache=True)
+def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
+    """The picked held steps to the front of ``d*`` (in order; ``d*`` may be the step buffer itself), then the
+    kept rows ``x*`` merged in from the back by time (both sequences increase; no time is in both)."""
+    m = len(pick)
+    for i in range(m):
+        k = pick[i]
+        dt[i], dlam[i] = ft[k], flam[k]
+        dy[i, :] = fy[k]
+        dyp[i, :] = fyp[k]
+    i, j, k = m - 1, len(xt) - 1, m + len(xt) - 1
+    while j >= 0:
+        if i >= 0 and dt[i] > xt[j]:
+            dt[k], dlam[k] = dt[i], dlam[i]
+            dy[k, :] = dy[i]
+            dyp[k, :] = dyp[i]
+            i -= 1
+        else:
+            dt[k], dlam[k] = xt[j], xlam[j]
+            dy[k, :] = xy[j]
+            dyp[k, :] = xyp[j]
+            j -= 1
+        k -= 1

@@ -508,18 +508,24 @@ def newton_matrix(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, 
 N_TABLE = 13
 # int64 sizes and codes
 (D_N, D_NP, D_K, D_NS, D_NPAT, D_SLOT, D_BAND, D_MU, D_ML, D_SMU, D_LDIM, D_BSLOT, D_WAVE, D_NPWL,
- D_STEPS, D_RATE, D_IL, D_NROOT, D_ROOT) = range(19)
+ D_STEPS, D_RATE, D_IL, D_Q0, D_NROOT, D_ROOT) = range(20)
+# D_Q0: the first ledger row whose Newton entries the dense Jacobian adds (:func:`ledger_newton_entries`), or -1
 MAX_ROOTS = 4
 N_DIMS = D_ROOT + MAX_ROOTS  # D_ROOT.. : the event codes, in the system's event order
 # float64 scalars: the drive (blocks.drive.Waveform), the stretch inputs, the event constants
 (S_BIAS, S_AMP, S_FREQ, S_START, S_RISE, S_DUTY, S_STEP_DUR, S_STEP_V, S_LAM_MAX, S_LAM0, S_LAM_P,
  S_LAST_T, S_JM, S_MULT, S_PERC_D, S_PERC_A0, S_PERC_FLOOR, S_PERC_MEM) = range(18)
-N_SCAL = 18
+# the pull-in event (blocks.membrane): its stretch and fold voltage, c0 and N, and the mechanics' constants in
+# the form dynsim.mechanics combines them (mu_a, mu_p, t_p/(n H), s_dead, sigma_true, k_spring, k_spring L0,
+# lam_spring, the face area, kappa_c eps, 2 m H**2)
+(S_PI_LAM, S_PI_FOLD, S_PI_C0, S_PI_N, S_MU_A, S_MU_P, S_TP, S_SDEAD, S_SIGMA, S_KSPR, S_KL0, S_LAMSPR,
+ S_FACE, S_KE, S_EDEN) = range(18, 33)
+N_SCAL = 33
 # int64 counters: residual and Jacobian calls, distinct residual times (step attempts), root calls
 (C_RES, C_JAC, C_TDISTINCT, C_ROOT) = range(4)
 N_CNT = 4
 WAVE_CODES = {"dc": 0, "step": 1, "ramp": 1, "sine": 2, "square": 3, "staircase": 4, "pwl": 5}
-ROOT_CODES = {"gent_lock": 0, "percolation_loss": 1}
+ROOT_CODES = {"gent_lock": 0, "percolation_loss": 1, "pull_in": 2}
 
 
 @njit(cache=True)
@@ -622,6 +628,38 @@ def event_value(code, s, lam):
 
 
 @njit(cache=True)
+def _nominal_stress_c(m, lam, mu, Jm):
+    """constitutive.nominal_stress with kinematics.Mode's I1 and dI1: the same expressions in the same order."""
+    I1 = 2.0 * lam**2.0 + lam**-4.0 if m == 2.0 else lam**2.0 + 1.0 + lam**-2.0
+    dI1 = 4.0 * lam - 4.0 * lam**-5.0 if m == 2.0 else 2.0 * lam - 2.0 * lam**-3.0
+    dW = 0.5 * mu + 0.0 * I1 if Jm == math.inf else 0.5 * mu / (1.0 - (I1 - 3.0) / Jm)
+    return dW * dI1 / m
+
+
+@njit(cache=True)
+def _voltage_squared_c(s, lam):
+    """Mechanics.voltage_squared: phi**2 [V^2] holding the relaxed film at lam (the same arithmetic)."""
+    m = s[S_MULT]
+    el = _nominal_stress_c(m, lam, s[S_MU_A], s[S_JM])
+    if s[S_MU_P] > 0.0:
+        el = el + s[S_TP] * _nominal_stress_c(m, lam, s[S_MU_P], math.inf)
+    load = s[S_SDEAD] + s[S_SIGMA] * (1.0 + s[S_TP]) / lam
+    if s[S_KSPR] > 0.0:
+        load = load - s[S_KL0] * (lam - s[S_LAMSPR]) / s[S_FACE]
+    dcap = 4.0 * lam**3.0 if m == 2.0 else 2.0 * lam
+    return (el - load) / (s[S_KE] * dcap / s[S_EDEN])
+
+
+@njit(cache=True)
+def pull_in_value(s, u, lam):
+    """g of the pull-in event (blocks.membrane): past the quasi-static fold with more voltage than a relaxed
+    equilibrium there can hold; ``u`` the segment charges' states."""
+    cap = lam**4.0 if s[S_MULT] == 2.0 else lam**2.0
+    mean_v2 = np.dot(u, u) * (s[S_PI_C0] / cap) ** 2.0 / s[S_PI_N]
+    return min(lam - s[S_PI_LAM], (mean_v2 - _voltage_squared_c(s, lam)) / s[S_PI_FOLD])
+
+
+@njit(cache=True)
 def newton_band(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, band, smu, ldim):
     """:func:`newton_matrix` of band storage written straight into SUNDIALS' band array
     (``A[i, j] = band[j * ldim + i - j + smu]``, zeroed by IDA before each call): the same entries as the
@@ -636,6 +674,24 @@ def newton_band(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, ba
                 band[c * ldim + smu] -= vals[k]
             else:
                 band[c * ldim + r - c + smu] = -vals[k]
+
+
+@njit(cache=True)
+def ledger_newton_entries(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
+    """``-d f_q / d y_c`` of the ledger rows q >= q0 (the last rows) in every state column c < q0 into the
+    Newton matrix ``JJ``, by forward differences of the compiled rows (steps 1e-7 of the state, at least
+    1e-10: the stretch-like states are offsets from rest). The twin of ``dynsim.solve._ledger_newton_entries``
+    (the same expressions in the same order: the same entries to the bit), here so that the cfunc sees it."""
+    n = len(y)
+    rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f0)
+    yh[:] = y
+    for c in range(q0):
+        yh[c] = y[c] + 1e-7 * max(abs(y[c]), 1e-3)
+        rows(t, yh, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f1)
+        h = yh[c] - y[c]  # the step as represented
+        for r in range(q0, n):
+            JJ[r, c] = (f0[r] - f1[r]) / h
+        yh[c] = y[c]
 
 
 _CALLBACKS = None
@@ -716,6 +772,12 @@ def ida_callbacks():
                 # column-major data[j * n + i]: its transpose is the C-ordered JJ[i, j] the kernel writes
                 A = carray(JJ[0][slot], (n, n), dtype=np.float64).T
                 newton_matrix(t, y, vs, scal[S_LAM_MAX], P, B, S, rows_, cols_, keep, mass, cj, vals, A, True)
+                if dims[D_Q0] >= 0:  # the ledger rows' entries (solve._jacfn_factory), on IDA's scratch vectors
+                    f0 = carray(tmp1[0][slot], n, dtype=np.float64)
+                    f1 = carray(tmp2[0][slot], n, dtype=np.float64)
+                    yh = carray(tmp3[0][slot], n, dtype=np.float64)
+                    ledger_newton_entries(t, y, vs, 0.0, scal[S_LAM_P], 0.0, scal[S_LAM_MAX], P, B, dims[D_Q0], A,
+                                          f0, f1, yh)
             else:
                 ldim = dims[D_LDIM]
                 band = carray(JJ[0][dims[D_BSLOT]], n * ldim, dtype=np.float64)
@@ -738,7 +800,8 @@ def ida_callbacks():
         failed = False
         try:
             for r in range(dims[D_NROOT]):
-                gout[r] = event_value(dims[D_ROOT + r], scal, lam)
+                code = dims[D_ROOT + r]
+                gout[r] = pull_in_value(scal, y[:int(scal[S_PI_N])], lam) if code == 2 else event_value(code, scal, lam)
         except Exception:  # noqa: BLE001
             failed = True
         if failed:

@@ -13,7 +13,7 @@ from .initial import start_vector
 from .plan import make_plan
 from .result import TransientResult
 from .scene import Initial, Scene
-from .solve import integrate
+from . import ida_direct
 from .system import DeaSystem
 
 
@@ -85,7 +85,7 @@ class Simulation:
         return el["v"][0] + el["r1"] * el["I"][0]
 
     def run(self, output_times: np.ndarray | None = None, y0: np.ndarray | Initial | dict | None = None,
-            t_end: float | None = None, breakdown=None) -> TransientResult:
+            t_end: float | None = None, breakdown=None, solver: str | None = None) -> TransientResult:
         """Integrate to ``analysis.t_end_s``. Raises SolverError on failure; events stop or flag per scene.
 
         The rows are, by default (``analysis.output_grid = "steps"``), IDA's accepted steps thinned to at most
@@ -96,16 +96,20 @@ class Simulation:
         ``system.layout`` (checked: length and an admissible state, else SceneError naming ``y0``). ``t_end``
         [s] overrides ``analysis.t_end_s``. ``breakdown``: a
         :class:`~dynsim.breakdown.events.BreakdownRuntime` that carries a device's weak spots from an earlier
-        run (proof testing, :meth:`run_proof_test`); default a fresh population from ``breakdown.seed``."""
+        run (proof testing, :meth:`run_proof_test`); default a fresh population from ``breakdown.seed``. ``solver``: ``"auto"``
+        (the compiled IDA path of :mod:`dynsim.ida_direct` where it can run the system, else scikit-sundae; the
+        same rows and trajectory), ``"scikit"`` or ``"compiled"``; default the environment variable
+        ``DYNSIM_SOLVER``, else ``"auto"``."""
         if y0 is not None:
             y0 = start_vector(self.system, y0)
         a = self.scene.analysis
         t_end = a.t_end_s if t_end is None else t_end
         if output_times is None and a.output_grid == "uniform":
             output_times = np.linspace(0.0, t_end, a.output_points)
-        run = integrate
         if self.system.circuit is not None or self.system.breakdown is not None:
             from .switched import integrate_switched as run
+        else:  # the compiled IDA path where it can run the system (dynsim.ida_direct.select)
+            run = ida_direct.select(self.system, self.plan.events, self.plan.pull_in_stretch, solver)
         sol = run(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,

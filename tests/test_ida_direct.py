@@ -1,9 +1,11 @@
 """The compiled IDA path (dynsim.ida_direct, issue 12): the same IDA library driven with compiled callbacks must
-give the trajectory of the scikit-sundae path to the bit, fail where it fails, and refuse what it cannot run.
+give the result of the scikit-sundae path (dynsim.solve.integrate) to the bit, the same rows, events and
+failures, and refuse what it cannot run.
 
-Bitwise equality is the right demand: both paths hand IDA the same options in the same order and callbacks
-with the same arithmetic, so IDA takes the same steps; any drift is a bug (a waveform twin off by one rounding,
-a Jacobian entry written to the wrong band slot, a missed restart)."""
+Bitwise equality is the right demand: both paths hand IDA the same options in the same order, make the same
+calls (IDA_ONE_STEP on the step grid, IDA_NORMAL to output times) and use callbacks with the same arithmetic,
+so IDA takes the same steps; any drift is a bug (a waveform or event twin off by one rounding, a Jacobian
+entry written to the wrong band slot or left out, a missed restart, a row thinned differently)."""
 
 from __future__ import annotations
 
@@ -17,11 +19,11 @@ import pytest
 
 from dynsim import ida_direct as D
 from dynsim import kernel
+from dynsim import solve
 from dynsim.blocks.drive import Waveform
 from dynsim.errors import SolverError
 from dynsim.scene import Scene
 from dynsim.simulation import Simulation
-from dynsim.solve import integrate
 
 SCENES = Path(__file__).parent.parent / "dynsim" / "scenes"
 EVENTS_OFF = {"events": {"pull_in": "off", "gent_lock": "off", "percolation_loss": "off"}}
@@ -29,40 +31,40 @@ EVENTS_OFF = {"events": {"pull_in": "off", "gent_lock": "off", "percolation_loss
 pytestmark = pytest.mark.skipif(not D.available(), reason=f"compiled IDA path unavailable: {D.available().reason}")
 
 
-def run_both(scene: Scene, storage: str | None = None, output_points: int | None = None):
-    """(scikit-sundae Solution, direct (t, Y, YP, stats), system) with the options Simulation.run uses.
-
-    Without the ledger: on the dense path solve.integrate adds the ledger rows' Newton entries by finite
-    differences (a Python step the compiled Jacobian does not take yet), so only ledger-free runs can be
-    bitwise equal; the waveform rate twin is checked on its own below."""
-    scene = scene.replace(analysis={"ledger": False})
+def run_both(scene: Scene, storage: str | None = None, output_points: int | None = None, uniform: bool = False):
+    """(scikit-sundae Solution, compiled Solution, system) with the arguments Simulation.run passes; the
+    electrode's remembered maximum stretch (which a run updates) is reset between the two."""
     sim = Simulation(scene)
     s, p, a = sim.system, sim.plan, scene.analysis
-    outs = np.linspace(0.0, a.t_end_s, output_points or a.output_points)
+    points = output_points or a.output_points
     kw = dict(storage=storage or p.storage, max_order=a.max_order, max_step=a.max_step_s, first_step=p.first_step,
-              output_times=outs, event_policy=p.events, pull_in_stretch=p.pull_in_stretch)
-    assert D.available_for(s, p.events, p.pull_in_stretch), D.available_for(s, p.events, p.pull_in_stretch).reason
-    ref = integrate(s, a.t_end_s, sim.tolerances, **kw)
-    return ref, D.integrate_direct(s, a.t_end_s, sim.tolerances, **kw), s
+              event_policy=p.events, pull_in_stretch=p.pull_in_stretch, voltage_of=sim._terminal_voltage,
+              output_times=np.linspace(0.0, a.t_end_s, points) if uniform else None, max_outputs=points,
+              memory_limit_bytes=a.memory_limit_bytes)
+    verdict = D.available_for(s, p.events, p.pull_in_stretch)
+    assert verdict, verdict.reason
+    lam_max = s.lam_max
+    ref = solve.integrate(s, a.t_end_s, sim.tolerances, **kw)
+    lam_max_after, s.lam_max = s.lam_max, lam_max
+    direct = D.integrate(s, a.t_end_s, sim.tolerances, **kw)
+    assert s.lam_max == lam_max_after  # the memory the run leaves is the same
+    return ref, direct, s
 
 
-ROWS_DIFFER = pytest.mark.xfail(strict=True, reason=(
-    "solve.integrate now also writes a row at every interval edge and event (issue 9 item 9); the compiled path "
-    "writes only the output times: the trajectories agree, the row sets differ until the compiled path is wired "
-    "into solve.integrate (issue 12)"))
-
-
-def assert_identical(ref, direct):
-    t, Y, YP, st = direct
-    assert Y.shape == ref.y.shape
-    np.testing.assert_array_equal(t, ref.t)
-    np.testing.assert_array_equal(Y, ref.y)
-    np.testing.assert_array_equal(YP, ref.yp)
-    assert st["residual_evaluations"] == ref.stats["residual_evaluations"]
-    assert st["jacobian_evaluations"] == ref.stats["jacobian_evaluations"]
-    assert st["step_attempts"] == ref.stats["step_attempts"]
-    assert st["integration_intervals"] == ref.stats["integration_intervals"] and st["restarts"] == ref.stats["restarts"]
-    assert st["stopped"] == ref.stopped_early
+def assert_identical(ref: solve.Solution, direct: solve.Solution):
+    assert direct.y.shape == ref.y.shape
+    np.testing.assert_array_equal(direct.t, ref.t)
+    np.testing.assert_array_equal(direct.y, ref.y)
+    np.testing.assert_array_equal(direct.yp, ref.yp)
+    np.testing.assert_array_equal(direct.lam_max, ref.lam_max)
+    assert [e.to_dict() for e in direct.events] == [e.to_dict() for e in ref.events]
+    assert direct.stopped_early == ref.stopped_early
+    for key in ("residual_evaluations", "jacobian_evaluations", "step_attempts", "integration_intervals",
+                "restarts", "output_rows"):
+        assert direct.stats[key] == ref.stats[key], key
+    if ref.stats["steps"] is not None:  # the step grid counts its steps; IDA's own count otherwise
+        assert direct.stats["steps"] == ref.stats["steps"]
+    assert direct.stats["solver"] == "compiled"
 
 
 # -- the libraries ----------------------------------------------------------------------------------------
@@ -85,21 +87,19 @@ def test_bundled_library_found_checked_and_refused_on_mismatch(monkeypatch, tmp_
     assert not verdict and "6.7.0" in verdict.reason and "7.x" in verdict.reason
 
 
-def test_unsupported_systems_are_refused_with_a_reason():
-    base = Scene.from_toml(SCENES / "vhb_sine.toml")
+def test_unsupported_systems_are_refused_with_a_reason_and_run_on_scikit_sundae():
+    base = Scene.from_toml(SCENES / "vhb_sine.toml").replace(analysis={"t_end_s": 0.01})
     for change, words in [({"drive": {"waveform": "function", "function": "math:sin"}}, "function"),
                           ({"load": {"kind": "prescribed", "times_s": [0.0, 0.1], "stretches": [3.0, 3.1]}},
                            "prescribed stretch history")]:
-        s = Simulation(base.replace(**change)).system
-        verdict = D.available_for(s)
+        sim = Simulation(base.replace(**change))
+        verdict = D.available_for(sim.system)
         assert not verdict and words in verdict.reason
         with pytest.raises(ValueError, match="cannot run"):
-            D.integrate_direct(s, 0.01, Simulation(base).tolerances)
-    cnt = Simulation(Scene.from_toml(SCENES / "cnt_multilayer.toml"))
-    assert "remembered maximum stretch" in D.available_for(cnt.system).reason
-    pull = Simulation(Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(electrodes={"memory": False}))
-    verdict = D.available_for(pull.system, pull.plan.events, pull.plan.pull_in_stretch)
-    assert not verdict and "pull_in" in verdict.reason
+            D.integrate(sim.system, 0.01, sim.tolerances)
+        with pytest.raises(ValueError, match="cannot run"):
+            sim.run(solver="compiled")
+        assert "solver" not in sim.run().stats  # auto: the scikit-sundae path
 
 
 # -- the compiled twins --------------------------------------------------------------------------------------
@@ -126,24 +126,58 @@ def test_waveform_twin_is_bitwise_the_python_waveform(drive):
         assert kernel.waveform_rate(code, ud.scal, ud.pwl_t, ud.pwl_v, steps, t) == w.rate(t), t
 
 
-# -- identical trajectories -------------------------------------------------------------------------------
+@pytest.mark.parametrize("name, change", [
+    ("vhb_pull_in", {}),
+    ("cnt_multilayer", {}),
+    # springs, a dead load, electrode stiffness, pure shear: every term of the relaxed equilibrium voltage
+    ("vhb_pull_in", {"load": {"spring_N_per_m": 40.0, "spring_rest_stretch": 1.0}}),
+    ("pure_shear_silicone", {}),
+])
+def test_event_twins_are_bitwise_the_blocks_event_functions(name, change):
+    """The compiled gent_lock, percolation_loss and pull_in functions against the blocks' closures over a
+    range of states (the same value to the bit, else IDA places a root elsewhere)."""
+    scene = Scene.from_toml(SCENES / f"{name}.toml")
+    scene = scene.replace(analysis={"kind": "transient"}, **change) if change or scene.analysis.kind != "transient" \
+        else scene
+    sim = Simulation(scene)
+    s, p = sim.system, sim.plan
+    pull_in = p.pull_in_stretch if p.pull_in_stretch is not None else s.lam0 * 1.3
+    names, g, _ = s.event_functions(pull_in)
+    assert "pull_in" in names
+    ud = D._UserData(s, D.load(), None, names, pull_in)
+    rng = np.random.default_rng(7)
+    y0, _ = s.initial_state()
+    for _ in range(300):
+        y = y0.copy()
+        lam = s.lam0 * rng.uniform(0.6, 2.0)
+        y[s.iL] = lam - s.lam0
+        y[s.sU] = rng.uniform(0.0, 2.0, s.N) * rng.choice([1e-9, 1e-6, 1e-3])
+        ud.scal[kernel.S_LAM_MAX] = s.lam_max = max(s.lam0, lam * rng.uniform(0.8, 1.2))
+        ref = g(0.0, y)
+        for r, nm in enumerate(names):
+            code = kernel.ROOT_CODES[nm]
+            got = (kernel.pull_in_value(ud.scal, y[:s.N], y[s.iL] + s.lam0) if code == 2
+                   else kernel.event_value(code, ud.scal, y[s.iL] + s.lam0))
+            assert got == ref[r] or (np.isnan(got) and np.isnan(ref[r])), (nm, lam)
+
+
+# -- identical results ------------------------------------------------------------------------------------
 def example_transients() -> list[str]:
     return sorted(p.stem for p in SCENES.glob("*.toml") if Scene.from_toml(p).analysis.kind == "transient")
 
 
 @pytest.mark.parametrize("events_off", [False, True])
-@pytest.mark.parametrize("name", [pytest.param(n, marks=ROWS_DIFFER) if n == "vhb_step" else n
-                                  for n in example_transients()])
-def test_every_supported_example_scene_is_bitwise_the_scikit_sundae_run(name, events_off):
+@pytest.mark.parametrize("name", example_transients())
+def test_every_example_scene_is_bitwise_the_scikit_sundae_run(name, events_off):
+    """Every example transient, with its ledger, on both storages and both row grids (IDA's thinned steps;
+    uniform output times interpolated by IDA), with its events and without: the same Solution."""
     scene = Scene.from_toml(SCENES / f"{name}.toml")
     if events_off:
         scene = scene.replace(**EVENTS_OFF)
-    sim = Simulation(scene)
-    if not D.available_for(sim.system, sim.plan.events, sim.plan.pull_in_stretch):
-        pytest.skip(D.available_for(sim.system, sim.plan.events, sim.plan.pull_in_stretch).reason)
     for storage in ("dense", "band"):
-        ref, direct, _ = run_both(scene, storage)
-        assert_identical(ref, direct)
+        for uniform in (False, True):
+            ref, direct, _ = run_both(scene, storage, uniform=uniform)
+            assert_identical(ref, direct)
 
 
 @pytest.mark.parametrize("change", [
@@ -154,70 +188,117 @@ def test_every_supported_example_scene_is_bitwise_the_scikit_sundae_run(name, ev
     # a clamped film (prescribed constant stretch) under a square wave: many restarts
     {"load": {"kind": "clamp", "stretch": 3.0}, "drive": {"waveform": "square", "frequency_Hz": 200.0,
      "rise_s": 2e-4}, "analysis": {"t_end_s": 0.012}},
-    # a pwl drive
-    {"drive": {"waveform": "pwl", "times_s": [0.0, 5e-3, 0.02], "voltages_V": [0.0, 3000.0, 1000.0]},
-     "analysis": {"t_end_s": 0.03}},
+    # a pwl drive through a low feed resistance: the ledger's Newton entries matter most
+    {"drive": {"waveform": "pwl", "times_s": [0.0, 5e-3, 0.02], "voltages_V": [0.0, 3000.0, 1000.0],
+               "series_resistance_ohm": 10.0}, "analysis": {"t_end_s": 0.03}},
 ])
-def test_drives_loads_and_sources_beyond_the_examples_are_bitwise(change):
+@pytest.mark.parametrize("uniform", [False, True])
+def test_drives_loads_and_sources_beyond_the_examples_are_bitwise(change, uniform):
     scene = Scene.from_toml(SCENES / "vhb_sine.toml").replace(**change)
-    ref, direct, _ = run_both(scene, output_points=257)  # no output within rounding of a corner (STACK-NOTES 13)
+    # 257 rows: no output time within rounding of a corner (STACK-NOTES 13)
+    for storage in ("dense", "band"):
+        ref, direct, _ = run_both(scene, storage, output_points=257, uniform=uniform)
+        assert_identical(ref, direct)
+
+
+def test_a_few_kept_rows_thin_a_long_step_grid_as_the_reference_does():
+    """More steps than 2 x analysis.output_points: the stride doubles several times (solve._Rows)."""
+    scene = Scene.from_toml(SCENES / "vhb_sine.toml").replace(analysis={"output_points": 40})
+    ref, direct, _ = run_both(scene)
+    assert ref.stats["steps"] > 16 * 40 and len(ref.t) < 40 + 3 * 25
     assert_identical(ref, direct)
 
 
-def test_a_stop_event_ends_both_runs_at_the_same_root():
+@pytest.mark.parametrize("uniform", [False, True])
+def test_a_stop_event_ends_both_runs_at_the_same_root(uniform):
     # the pull-in scene without electrode memory: the film runs into the percolation limit, which stops it
     scene = Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(electrodes={"memory": False},
                                                                  events={"pull_in": "off"})
-    ref, direct, s = run_both(scene)
+    ref, direct, s = run_both(scene, uniform=uniform)
     assert_identical(ref, direct)
-    t, Y, _, st = direct
-    assert st["stopped"] and len(ref.events) == len(st["events"]) == 1
-    (name, t_ev, y_ev), ev = st["events"][0], ref.events[0]
-    assert name == ev.name == "percolation_loss" and t_ev == ev.time_s == t[-1] < scene.analysis.t_end_s
-    assert y_ev[s.iL] + s.lam0 == ev.stretch
+    assert direct.stopped_early and len(direct.events) == 1
+    ev = direct.events[0]
+    assert ev.name == "percolation_loss" and ev.time_s == direct.t[-1] < scene.analysis.t_end_s
     # at the root the electrode has lost percolation: R_sq is 1e4 times its rest value
-    lam = y_ev[s.iL] + s.lam0
-    assert s.sheet(lam, lam)[0] / s.sheet.R_sq0 == pytest.approx(1e4, rel=1e-6)
+    assert s.sheet(ev.stretch, ev.stretch)[0] / s.sheet.R_sq0 == pytest.approx(1e4, rel=1e-6)
 
 
-@ROWS_DIFFER
-def test_a_flagged_event_is_recorded_and_the_run_goes_on():
+@pytest.mark.parametrize("uniform", [False, True])
+def test_a_flagged_event_is_recorded_and_the_run_goes_on(uniform):
     scene = Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(
         electrodes={"memory": False}, events={"pull_in": "off", "percolation_loss": "flag", "gent_lock": "off"},
         analysis={"t_end_s": 2e-3})
+    ref, direct, _ = run_both(scene, uniform=uniform)
+    assert_identical(ref, direct)
+    assert not direct.stopped_early and direct.t[-1] == scene.analysis.t_end_s
+    # each downward crossing of the limit (the film rings through it) is met, and is a row
+    assert len(direct.events) >= 1 and {e.name for e in direct.events} == {"percolation_loss"}
+    assert all(0.0 < e.time_s < direct.t[-1] and e.time_s in direct.t for e in direct.events)
+
+
+def test_a_flagged_event_is_reported_once_across_later_restarts():
+    scene = Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(
+        electrodes={"memory": False}, events={"pull_in": "off", "percolation_loss": "flag", "gent_lock": "off"},
+        drive={"waveform": "pwl", "times_s": [0.0, 1e-4, 1.5e-3, 1.8e-3], "voltages_V": [0.0, 2500.0, 2500.0, 2500.0]},
+        analysis={"t_end_s": 2e-3})
     ref, direct, _ = run_both(scene)
     assert_identical(ref, direct)
-    t, _, _, st = direct
-    assert not st["stopped"] and t[-1] == scene.analysis.t_end_s
-    # each downward crossing of the limit (the film rings through it) is met, at the same roots
-    assert len(st["events"]) >= 1 and {e[0] for e in st["events"]} == {"percolation_loss"}
-    assert [e[1] for e in st["events"]] == [e.time_s for e in ref.events]
-    assert all(0.0 < e[1] < t[-1] for e in st["events"])
+    times = [e.time_s for e in direct.events]
+    assert len(times) >= 1 and times == sorted(set(times))
+
+
+# -- the choice of path -----------------------------------------------------------------------------------
+def test_simulation_runs_the_compiled_path_by_default_and_scikit_sundae_on_request(monkeypatch):
+    sim = Simulation(Scene.from_toml(SCENES / "vhb_step.toml"))
+    monkeypatch.delenv(D.SOLVER_ENV, raising=False)
+    compiled = sim.run()
+    assert compiled.stats["solver"] == "compiled"
+    reference = sim.run(solver="scikit")
+    assert "solver" not in reference.stats
+    monkeypatch.setenv(D.SOLVER_ENV, "scikit")
+    assert "solver" not in sim.run().stats
+    assert sim.run(solver="compiled").stats["solver"] == "compiled"  # the keyword wins over the environment
+    np.testing.assert_array_equal(compiled["stretch"], reference["stretch"])
+    np.testing.assert_array_equal(compiled["current_A"], reference["current_A"])
+    assert compiled.ledger() == reference.ledger()
+    monkeypatch.setenv(D.SOLVER_ENV, "fast")
+    with pytest.raises(ValueError, match="DYNSIM_SOLVER = 'fast'.*auto, compiled, scikit"):
+        sim.run()
 
 
 # -- failures ---------------------------------------------------------------------------------------------
-def test_too_much_work_raises_solver_error_with_time_and_stretch():
+@pytest.mark.parametrize("uniform", [False, True])
+def test_too_much_work_is_the_same_solver_error_on_both_paths(uniform):
     sim = Simulation(Scene.from_toml(SCENES / "vhb_sine.toml"))
-    with pytest.raises(SolverError, match="IDA_TOO_MUCH_WORK") as info:
-        D.integrate_direct(sim.system, 0.2, sim.tolerances, max_num_steps=20, first_step=sim.plan.first_step,
-                           event_policy=sim.plan.events)
-    err = info.value
-    assert 0.0 < err.time_s < 0.2 and "stretch" in err.state and "max_num_steps" in err.hint
+    errors = []
+    for run in (solve.integrate, D.integrate):
+        with pytest.raises(SolverError, match="IDA_TOO_MUCH_WORK") as info:
+            run(sim.system, 0.2, sim.tolerances, max_num_steps=20, first_step=sim.plan.first_step,
+                event_policy=sim.plan.events, voltage_of=sim._terminal_voltage,
+                output_times=np.linspace(0.0, 0.2, 101) if uniform else None)
+        errors.append(info.value)
+    ref, direct = errors
+    assert 0.0 < direct.time_s < 0.2 and "stretch" in direct.state and direct.hint
+    assert (str(direct), direct.time_s, direct.state, direct.hint) == (str(ref), ref.time_s, ref.state, ref.hint)
 
 
 @pytest.mark.parametrize("index, value, flag", [(kernel.C0_SEG, 0.0, "IDA_RES_FAIL|IDA_FIRST_RES_FAIL"),
                                                 (kernel.R_S, np.nan, "IDA_REP_RES_ERR|IDA_FIRST_RES_FAIL")])
-def test_a_raising_or_non_finite_residual_is_a_failure_never_a_success(index, value, flag):
+def test_a_raising_or_non_finite_residual_is_a_failure_never_a_success(index, value, flag, monkeypatch):
     """An exception inside the compiled residual (a division by zero under numba's Python error model)
     must reach IDA as -1 and a NaN residual as 1, both ending in SolverError: numba alone would print the
-    exception and return 0, which IDA takes as success."""
+    exception and return 0, which IDA takes as success. The bad value is planted in the callbacks' copy of
+    the parameters only (the start is computed on the good one)."""
     sim = Simulation(Scene.from_toml(SCENES / "vhb_sine.toml"))
-    s = sim.system
-    y0, yp0 = s.initial_state()
-    s._P = s._P.copy()
-    s._P[index] = value
+    plain = D._UserData.__init__
+
+    def planted(self, *args, **kwargs):
+        plain(self, *args, **kwargs)
+        self.P[index] = value
+
+    monkeypatch.setattr(D._UserData, "__init__", planted)
     with pytest.raises(SolverError, match=flag) as info:
-        D.integrate_direct(s, 0.01, sim.tolerances, y0=y0, yp0=yp0, event_policy=sim.plan.events)
+        D.integrate(sim.system, 0.01, sim.tolerances, event_policy=sim.plan.events)
     assert info.value.time_s is not None and info.value.hint
 
 
@@ -226,32 +307,19 @@ def test_memory_is_flat_over_repeated_solves():
     sim = Simulation(Scene.from_toml(SCENES / "vhb_step.toml").replace(analysis={"t_end_s": 0.002,
                                                                                   "segments": 256}))
     args = (sim.system, 0.002, sim.tolerances)
-    kw = dict(storage="band", first_step=sim.plan.first_step, event_policy=sim.plan.events,
-              output_times=np.linspace(0, 0.002, 11))
+    kw = dict(storage="band", first_step=sim.plan.first_step, event_policy=sim.plan.events)
 
     def rss_mb():
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
-    for _ in range(20):
-        D.integrate_direct(*args, **kw)
-    gc.collect()
-    before = rss_mb()
-    for _ in range(200):
-        D.integrate_direct(*args, **kw)
-    gc.collect()
-    assert rss_mb() - before < 3.0  # a leaked IDA memory per solve is about 10 MB here
-
-
-@ROWS_DIFFER
-def test_a_flagged_event_is_reported_once_across_later_restarts():
-    """scikit-sundae keeps every root of a solver's life, so solve.integrate reports a flagged event again in
-    each later segment; the compiled path reports each crossing once (the trajectories are the same)."""
-    scene = Scene.from_toml(SCENES / "vhb_pull_in.toml").replace(
-        electrodes={"memory": False}, events={"pull_in": "off", "percolation_loss": "flag", "gent_lock": "off"},
-        drive={"waveform": "pwl", "times_s": [0.0, 1e-4, 1.5e-3, 1.8e-3], "voltages_V": [0.0, 2500.0, 2500.0, 2500.0]},
-        analysis={"t_end_s": 2e-3})
-    ref, (t, Y, _, st), _ = run_both(scene)
-    np.testing.assert_array_equal(Y, ref.y)
-    times = [e[1] for e in st["events"]]
-    assert times == sorted(set(times)) == sorted({e.time_s for e in ref.events}) and len(times) >= 1
+    for uniform in (False, True):
+        kw["output_times"] = np.linspace(0, 0.002, 11) if uniform else None
+        for _ in range(20):
+            D.integrate(*args, **kw)
+        gc.collect()
+        before = rss_mb()
+        for _ in range(200):
+            D.integrate(*args, **kw)
+        gc.collect()
+        assert rss_mb() - before < 3.0  # a leaked IDA memory per solve is about 10 MB here
