@@ -51,19 +51,6 @@ MAX_NUM_STEPS = 100000  # solve.integrate's value
 # scikit-sundae's defaults, which solve.integrate keeps
 MAX_NONLIN_ITERS, MAX_CONV_FAILS = 4, 10
 
-_HINTS = {
-    -1: "too much work: raise max_num_steps or check for a runaway (snap-through, lock)",
-    -2: "tolerances too tight for double precision: loosen rtol or the absolute targets",
-    -3: "repeated error-test failures: a discontinuity inside a segment, or the film ran away",
-    -4: "repeated Newton failures: tolerances too tight for the problem's conditioning (loosen rtol or the "
-        "atol targets), or the state left its physical domain",
-    -6: "the Newton matrix failed (an exception inside the compiled Jacobian, or a singular matrix)",
-    -8: "the residual failed unrecoverably (an exception inside the compiled residual)",
-    -9: "the residual kept returning non-finite values: the state left its physical domain",
-    -10: "the root function failed (an exception inside the compiled event function)",
-    -12: "the residual failed at the start: the initial state is outside the physical domain",
-}
-
 
 class DirectUnavailable(ImportError):
     """The bundled SUNDIALS cannot be driven directly (missing, another version or another layout)."""

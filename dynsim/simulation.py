@@ -96,10 +96,10 @@ class Simulation:
         ``system.layout`` (checked: length and an admissible state, else SceneError naming ``y0``). ``t_end``
         [s] overrides ``analysis.t_end_s``. ``breakdown``: a
         :class:`~dynsim.breakdown.events.BreakdownRuntime` that carries a device's weak spots from an earlier
-        run (proof testing, :meth:`run_proof_test`); default a fresh population from ``breakdown.seed``. ``solver``: ``"auto"``
-        (the compiled IDA path of :mod:`dynsim.ida_direct` where it can run the system, else scikit-sundae; the
-        same rows and trajectory), ``"scikit"`` or ``"compiled"``; default the environment variable
-        ``DYNSIM_SOLVER``, else ``"auto"``."""
+        run (proof testing, :meth:`run_proof_test`); default a fresh population from ``breakdown.seed``.
+        ``solver``: ``"auto"`` (the compiled IDA path of :mod:`dynsim.ida_direct` where it can run the system,
+        else scikit-sundae; the same rows and trajectory), ``"scikit"`` or ``"compiled"``; default the
+        environment variable ``DYNSIM_SOLVER``, else ``"auto"``."""
         if y0 is not None:
             y0 = start_vector(self.system, y0)
         a = self.scene.analysis
