@@ -46,8 +46,8 @@ def main() -> None:
         for case in args.cases:
             sim = Simulation(reference_scene(N, 1e-6).replace(**CASES[case]))
             ref, direct = sim.run(solver="scikit"), sim.run(solver="compiled")  # warm-up; the same to the bit
-            if not (np.array_equal(ref.solution.t, direct.solution.t) and np.array_equal(ref.solution.y, direct.solution.y)
-                    and np.array_equal(ref.solution.yp, direct.solution.yp)):
+            a, b = ref.solution, direct.solution
+            if not (np.array_equal(a.t, b.t) and np.array_equal(a.y, b.y) and np.array_equal(a.yp, b.yp)):
                 sys.exit(f"N = {N}, {case}: the two paths disagree")
             steps = direct.stats["steps"]
             times: dict[str, list[float]] = {"scikit": [], "compiled": []}
