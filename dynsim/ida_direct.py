@@ -346,8 +346,8 @@ def _drive_outputs(fn, mem, tout, k, Y, YP, vy, vyp, tret):
 
 
 # the stepping loop's state: int64 iv[...] and float64 fv[...] slots
-(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WSTEPS, I_WLIMIT, I_REPEATS, I_J) = range(9)
-(F_T, F_LASTFIX, F_WSTART, F_WINDOW) = range(4)
+(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WLIMIT, I_REPEATS, I_J) = range(8)
+(F_T, F_LASTFIX, F_WINDOW) = range(3)
 RC_STALLED, RC_TOO_MUCH_WORK = -1001, -1002  # the loop's own failures (solve._interval_stepping's)
 _STRIDE_CAP = 2**62
 
@@ -385,7 +385,7 @@ def _offer(t, y, yp, lam, ft, fy, fyp, flam, fidx, iv, fv):
 
 @njit(cache=True, nogil=True)
 def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy, fyp, flam, fidx, iv, fv,
-                 scal, il, hook, keep):
+                 recent, scal, il, hook, keep):
     """``solve._interval_stepping`` in compiled code: IDA_ONE_STEP towards the stop time ``b``, each step into
     ``ys``, ``yps``; the outputs ``outs`` inside a step interpolated by IDA (IDA_NORMAL) into rows of ``oy``,
     ``oyp`` (``iv[I_J]`` the next); the remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
@@ -417,12 +417,13 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy
             continue
         iv[I_REPEATS] = 0
         iv[I_STEPS] += 1
-        if t_new - fv[F_WSTART] > fv[F_WINDOW]:
-            fv[F_WSTART] = t_new
-            iv[I_WSTEPS] = 0
-        iv[I_WSTEPS] += 1
-        if iv[I_WSTEPS] > iv[I_WLIMIT]:
+        # more than the budget of steps within one window (solve.budget_window): ``recent`` is a ring of the
+        # last ``limit`` steps' times; the slot the new one takes holds the step ``limit`` before it (written
+        # in this interval once more than ``limit`` steps were taken, so the ring needs no clearing)
+        slot = iv[I_STEPS] % len(recent)
+        if iv[I_STEPS] > iv[I_WLIMIT] and t_new - recent[slot] < fv[F_WINDOW]:
             return RC_TOO_MUCH_WORK
+        recent[slot] = t_new
         fv[F_T] = t_new
         if t_new >= b:
             return flag
@@ -586,7 +587,8 @@ class _Solver:
         self._check(lib.IDASetMinStep(m, 0.0), "IDASetMinStep")
         self._check(lib.IDASetMaxStep(m, max_step), "IDASetMaxStep")
         self._check(lib.IDASetMaxOrd(m, max_order), "IDASetMaxOrd")
-        self._check(lib.IDASetMaxNumSteps(m, self.max_num_steps), "IDASetMaxNumSteps")
+        # one more than the budget: IDA fails when that many have not reached the output (solve.integrate)
+        self._check(lib.IDASetMaxNumSteps(m, self.max_num_steps + 1), "IDASetMaxNumSteps")
         self._initialised = True
 
     max_num_steps = MAX_NUM_STEPS
@@ -647,6 +649,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
     S._refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
     edges = np.array([0.0, *system.breakpoints(t_end), t_end])
     outs = None if output_times is None else S._clear_times(output_times, edges, t_end)
+    window = S.budget_window(t_end, max_outputs)
     if y0 is None:
         y, yp = system.initial_state()
     else:
@@ -679,9 +682,9 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
             try:
                 if stepping:
                     y, yp, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
-                                                      outs is None, (max_num_steps, t_end / max(max_outputs, 1)))
+                                                      outs is None, (max_num_steps, window))
                 else:
-                    y, yp = _interval_batch(solver, system, a, b, y, yp, inside, rows, log)
+                    y, yp = _interval_batch(solver, system, a, b, y, yp, inside, rows, log, window)
                     steps = solver.counter("NumSteps")
             except S._IdaFailure as exc:
                 raise S._failure(system, exc.flag, str(exc), exc.t, exc.y, voltage_of,
@@ -715,12 +718,13 @@ def integrate_direct(system, t_end: float, tol, **kwargs):
     return sol.t, sol.y, sol.yp, sol.stats
 
 
-def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log):
+def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
+                    window: float):
     """``solve._interval_batch``: IDA_NORMAL to each output time inside [a, b] and to b, the rows written by
     IDA in place; a root of a 'stop' event ends the interval at the root (scikit-sundae's terminal events),
     a flagged one is a row between the outputs. Returns the state at the interval's last row."""
     lib, mem = solver.lib, solver.mem.value
-    tspan = np.array([a, *inside, b])
+    tspan, is_row = S.budget_times(a, b, inside, window)
     T, Y, YP = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), system.n))
     Y[0], YP[0] = y, yp
     tret = np.zeros(1)
@@ -740,10 +744,12 @@ def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: 
             T[k] = tret[0]
             k += 1
             break
-    T, Y, YP = T[:k], Y[:k], YP[:k]
+    keep = is_row[:k].copy()
+    keep[-1] = True  # the end, or a stop event's state
+    T, Y, YP = T[:k][keep], Y[:k][keep], YP[:k][keep]
     recorded = [(t_ev, y_ev, yp_ev) for t_ev, y_ev, yp_ev, fired in roots
                 if any([log._report(r, t_ev, y_ev) for r in fired])]
-    if len(inside) == 0:  # solve._interval_batch's two-point span: the event rows, then the end
+    if len(tspan) == 2:  # solve._interval_batch's two-point span: the event rows, then the end
         for t_ev, y_ev, yp_ev in recorded:
             rows.add(t_ev, y_ev, yp_ev, lam)
         rows.add(float(T[-1]), Y[-1], YP[-1], lam)
@@ -764,15 +770,18 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     ys, yps, tret = np.empty(n), np.empty(n), np.zeros(2)
     oy, oyp, olam = np.empty((len(inside), n)), np.empty((len(inside), n)), np.empty(len(inside))
     iv, fv = rows.iv, rows.fv
-    iv[I_STEPS] = iv[I_WSTEPS] = iv[I_REPEATS] = iv[I_J] = 0
+    iv[I_STEPS] = iv[I_REPEATS] = iv[I_J] = 0
     iv[I_WLIMIT] = budget[0]
-    fv[F_T] = fv[F_WSTART] = a
+    fv[F_T] = a
     fv[F_WINDOW] = budget[1]
+    if rows.recent is None or len(rows.recent) != max(budget[0], 1):
+        rows.recent = np.empty(max(budget[0], 1))  # the last steps' times (_drive_steps), once per run
+    recent = rows.recent
     hook = bool(system.needs_step_hook)
     j_done = 0
     while True:
         flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, olam,
-                            rows.ft, rows.fy, rows.fyp, rows.flam, rows.fidx, iv, fv, ud.scal, system.iL, hook,
+                            rows.ft, rows.fy, rows.fyp, rows.flam, rows.fidx, iv, fv, recent, ud.scal, system.iL, hook,
                             keep_steps)
         system.lam_max = float(ud.scal[K.S_LAM_MAX])  # the Python side (restarts, events) sees the memory
         for j in range(j_done, int(iv[I_J])):
@@ -808,7 +817,8 @@ class _StepRows:
         self.fixed: list[tuple] = []
         self.ft, self.flam, self.fidx = np.empty(cap), np.empty(cap), np.zeros(cap, np.int64)
         self.fy, self.fyp = np.empty((cap, n)), np.empty((cap, n))
-        self.iv, self.fv = np.zeros(9, np.int64), np.zeros(4)
+        self.iv, self.fv = np.zeros(8, np.int64), np.zeros(3)
+        self.recent = None  # the step budget's ring (_interval_stepping)
         self.iv[I_STRIDE], self.iv[I_LIMIT] = 1, limit
         self.fv[F_LASTFIX] = -np.inf
 

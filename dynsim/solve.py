@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -469,7 +470,8 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     memory_limit_bytes : float
         A run whose estimated memory exceeds this is refused (SceneError) before anything is allocated.
     max_num_steps : int
-        Most internal steps IDA may take between two outputs.
+        Most internal steps IDA may take within one budget window (:func:`budget_window`): more is too much
+        work, on every output grid alike.
     """
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
@@ -490,7 +492,9 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         residual(t, y, yp, res)
 
     jacfn, extra = _jacfn_factory(system, storage)
-    options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=max_num_steps,
+    window = budget_window(t_end, max_outputs)
+    # IDA fails when max_num_steps steps have not reached the next output: one more is "more than the budget"
+    options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=max_num_steps + 1,
                    max_step=max_step, first_step=first_step, algebraic_idx=system.algebraic_idx or None)
     if storage == "band":
         options.update(linsolver="band", lband=extra, uband=extra)
@@ -530,14 +534,12 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
         try:
             if stepping:
-                # IDA's own budget: max_num_steps per output interval, here per window of t_end / max_outputs
-                # (a budget for the whole interval would let a hopeless run take 1e8 steps before it fails)
-                budget = (max_num_steps, t_end / max(max_outputs, 1))
                 y, yp, nfev, njev, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
-                                                              keep_steps=outs is None, max_steps=budget)
+                                                              keep_steps=outs is None,
+                                                              max_steps=(max_num_steps, window))
                 stats["steps"] = (stats["steps"] or 0) + steps
             else:
-                y, yp, nfev, njev = _interval_batch(solver, system, a, b, y, yp, inside, rows, log)
+                y, yp, nfev, njev = _interval_batch(solver, system, a, b, y, yp, inside, rows, log, window)
         except _IdaFailure as exc:
             t_fail, y_fail = (exc.t, exc.y) if exc.t is not None else (a, y)
             raise _failure(system, exc.flag, str(exc), t_fail, y_fail, voltage_of, (a, b, last_t[0])) from None
@@ -562,13 +564,13 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
     """One internal step at a time over [a, b]: the remembered maximum stretch is updated after each step,
     the steps are offered to ``rows`` (``keep_steps``) or the output times ``outs`` inside each step are
     interpolated by IDA, every new event is a row, and the first event whose policy is 'stop' ends the run.
-    More than ``max_steps[0]`` steps within a window of ``max_steps[1]`` seconds is too much work (IDA's own limit counts per call, here one step), and a
-    step that no longer advances the time is a failure. Returns the state at the end, the counters and the
-    number of accepted steps."""
+    More than ``max_steps[0]`` steps within any span of ``max_steps[1]`` seconds is too much work
+    (:func:`budget_window`), and a step that no longer advances the time is a failure. Returns the state at
+    the end, the counters and the number of accepted steps."""
     _ida(solver.init_step, a, y, yp)
     t, steps, j, res, repeats = a, 0, 0, None, 0
     limit, window = max_steps
-    window_start, window_steps = a, 0
+    recent = deque(maxlen=limit + 1)  # the times of the last limit + 1 steps
     hook = system.needs_step_hook
     while t < b:
         lam_max_before = system.lam_max
@@ -596,10 +598,8 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
             continue
         repeats = 0
         steps += 1
-        if t_new - window_start > window:
-            window_start, window_steps = t_new, 0
-        window_steps += 1
-        if window_steps > limit:
+        recent.append(t_new)
+        if len(recent) > limit and t_new - recent[0] < window:
             raise _IdaFailure(-1, IDA_FLAGS[-1][1], t, np.array(y, float))
         t = t_new
         if t >= b:
@@ -609,11 +609,40 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
     return y, res.yp, res.nfev, res.njev, steps
 
 
+def budget_window(t_end: float, max_outputs: int) -> float:
+    """The span [s] within which at most ``max_num_steps`` steps may be taken: one output interval of the
+    uniform grid, ``t_end / (output_points - 1)``, on every grid. The step grid counts the steps in every
+    such span itself; IDA counts per call, so :func:`budget_times` splits longer output intervals. (A budget
+    for the whole run would let a hopeless run take 1e8 steps before it fails; one per output interval would
+    make the failure depend on the grid.)"""
+    return t_end / max(max_outputs - 1, 1)
+
+
+def budget_times(a: float, b: float, outs: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """IDA's output times over [a, b]: ``a``, ``outs``, ``b`` and, in every gap longer than ``window``, evenly
+    spaced extra times that are not rows (IDA's own step budget counts per call: :func:`budget_window`).
+    Returns the times and a mask of the rows."""
+    tspan = np.array([a, *outs, b], float)
+    gaps = np.diff(tspan)
+    parts = np.maximum(np.ceil(gaps / window * (1.0 - 1e-12)), 1.0).astype(np.int64)
+    if np.all(parts == 1):
+        return tspan, np.ones(len(tspan), bool)
+    times, rows = [tspan[0]], [True]
+    for lo, hi, k in zip(tspan[:-1], tspan[1:], parts):
+        times.extend(lo + (hi - lo) * np.arange(1, k) / k)
+        rows.extend([False] * (k - 1))
+        times.append(hi)
+        rows.append(True)
+    return np.array(times), np.array(rows)
+
+
 def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: np.ndarray, rows: _Rows,
-                    log: _EventLog):
+                    log: _EventLog, window: float):
     """The whole interval in one call (IDA's loop in C, outputs interpolated by IDA at ``outs``); IDA
-    itself stops at terminal ('stop') events and appends the event state."""
-    if len(outs) == 0:
+    itself stops at terminal ('stop') events and appends the event state. Gaps longer than the budget
+    ``window`` [s] get extra output times that are not rows (:func:`budget_times`)."""
+    tspan, is_row = budget_times(a, b, outs, window)
+    if len(tspan) == 2:
         # scikit-sundae's solve() returns every internal step for a two-point span: step to the end instead
         # (IDA returns at every root on the way, flagged ones included)
         _ida(solver.init_step, a, y, yp)
@@ -627,10 +656,14 @@ def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: 
                 break
         rows.add(float(res.t), res.y, res.yp, system.lam_max)
         return res.y, res.yp, res.nfev, res.njev
-    res = _ida(solver.solve, np.array([a, *outs, b]), y, yp)
+    res = _ida(solver.solve, tspan, y, yp)
     if not res.success:
         raise _IdaFailure.of(res)
     ts_, ys_, yps_ = res.t, res.y, res.yp  # IDA's first row is the start: it replaces the start row
+    keep = is_row[:len(ts_)].copy()
+    keep[-1] = True  # the end, or a stop event's state
+    if not keep.all():
+        ts_, ys_, yps_ = ts_[keep], ys_[keep], yps_[keep]
     event_rows = log.take(res)
     rows.add_block(ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
     for t_ev, y_ev, yp_ev in event_rows:  # flagged events between outputs (a stop event is IDA's last row)

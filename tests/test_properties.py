@@ -274,10 +274,12 @@ def test_random_valid_scenes_run_or_raise_a_dynsim_error(data):
     assert np.all(np.isfinite(list(ledger.values())))
     rtol = scene.analysis.rtol
 
-    # independent of the output grid: the same end state on a grid of different times
-    t_end = r.t[-1]
-    other = np.linspace(0.0, t_end, 7)
-    r2, outs2, _ = _run(scene.replace(analysis={"t_end_s": float(t_end)}), output_times=other)
+    # independent of the output grid: the same end state on a grid of different times (a run that an event
+    # stopped stops there again: at a fold of the quasi-static film the state races, so a grid ending at the
+    # first run's last time would compare states a rounding of the event time apart)
+    other = np.linspace(0.0, scene.analysis.t_end_s, 7)
+    r2, outs2, _ = _run(scene, output_times=other)
+    assert r2.t[-1] == pytest.approx(r.t[-1], rel=10 * rtol)
     for n in outs:
         scale = max(float(np.ptp(outs[n])), float(np.max(np.abs(outs[n]))) * 1e-6, 1e-300)
         assert abs(outs2[n][-1] - outs[n][-1]) <= 1e-6 * scale + 10 * rtol * abs(outs[n][-1]), n

@@ -166,6 +166,34 @@ def test_forced_ida_failure_is_a_solver_error_with_a_hint():
         assert 0.0 <= e.time_s < 0.01 and "stretch" in e.state
 
 
+def test_the_step_budget_does_not_depend_on_the_output_grid():
+    """More than max_num_steps steps within one window of t_end / (output_points - 1) is too much work on
+    every grid: where the step grid passes, a sparser uniform grid passes too (IDA counts per output call, so
+    its long intervals are split; before, a 7-point rerun of a random scene failed where its 8-point step grid
+    ran, tests/test_properties.py). Both solve paths reach the same verdicts."""
+    from dynsim import ida_direct
+
+    sc = builtin.load("vhb_step").replace(analysis={"t_end_s": 0.01})
+    sim = Simulation(sc)
+    verdicts = {}
+    for name, run in (("scikit", integrate), ("compiled", ida_direct.integrate)):
+        for limit in (25, 50, 100, 200, 400, 800):
+            ok = []
+            for times in (None, np.linspace(0.0, 0.01, 7), np.linspace(0.0, 0.01, 3)):
+                try:
+                    run(sim.system, 0.01, sim.tolerances, storage=sim.plan.storage, max_num_steps=limit,
+                        max_outputs=8, output_times=times, voltage_of=sim._terminal_voltage)
+                    ok.append(True)
+                except SolverError as e:
+                    assert "IDA_TOO_MUCH_WORK" in str(e)
+                    ok.append(False)
+            assert not ok[0] or all(ok), (name, limit, ok)  # the step grid passes: every grid passes
+            verdicts.setdefault(name, []).append(ok)
+    assert verdicts["scikit"] == verdicts["compiled"]
+    steps_grid = [ok[0] for ok in verdicts["scikit"]]
+    assert not steps_grid[0] and steps_grid[-1], verdicts  # the budgets span failure and success
+
+
 def test_unmapped_ida_flag_is_translated():
     """scikit-sundae raises KeyError for IDA_TOO_CLOSE (-60, missing from its table): the wrapper names it."""
     from sksundae.ida import IDA
