@@ -260,17 +260,37 @@ class ElectrodeLineBlock:
         segments = f"{N} segments" if N > 1 else "1 segment"
         cseg = net.func("cseg", ("l",), lambda l: mech.capacitance(l) / N,
                         f"capacitance of one of the {segments} [F] at stretch l (MODEL.md 1, 6)")
+        # With N > 1 the laws are evaluated once per Newton iterate, on a node each, not inside every one of
+        # the N capacitors and N links (ngspice expands a .func in place: 2N copies of the percolation law's
+        # pow). Each node holds law / law at rest - 1, zero at rest, so that 'uic''s start at 0 V is the rest
+        # state. Measured on the work-precision decks: 4-5x faster in ngspice, same errors (issue 12 item 4).
+        C_seg = cseg(lam)
+        if N > 1 and isinstance(C_seg, Sym) and C_seg.value is None:
+            cs0 = net.param("cs0", cseg(lam0), "segment capacitance at rest [F]", always=True)
+            net.comment("segment capacitance over its rest value, minus 1 (node ncs)")
+            net.element("Bcs ncs 0", f"v={C_seg / cs0 - 1.0}")
+            C_seg = cs0 * (1.0 + Sym("v(ncs)"))
+        if N > 1 and isinstance(R_line, Sym) and R_line.value is None:
+            rest = rline(lam0, lam0) if self.needs_step_hook else rline(lam0)
+            rl0 = net.param("rl0", rest, "line resistance at rest [ohm]", always=True)
+            net.comment("line conductance over its rest value, minus 1 (node ngl)")
+            net.element("Brl ngl 0", f"v={rl0 / R_line - 1.0}")
+            R_line = rl0 / (1.0 + Sym("v(ngl)"))
+            link = lambda v, inv: v * inv * (1.0 + Sym("v(ngl)")) / rl0  # noqa: E731
+        else:
+            link = lambda v, inv: v * inv / R_line  # noqa: E731
         net.comment(f"electrode line: {segments} in charge form Q = C(lam) v, links from the tab")
         nodes = ["tab"] + [f"v{k}" for k in range(1, N + 1)]
         for k in range(1, N + 1):
             a, b = nodes[k - 1], nodes[k]
-            net.element(f"C{k}", b, "ret", f"Q={{{cseg(lam) * Sym(f'v({b},ret)')}}}")
+            net.element(f"C{k}", b, "ret", f"Q={{{C_seg * Sym(f'v({b},ret)')}}}")
             if R_line is None:
                 net.element(f"Vl{k}", a, b, "DC 0")
                 continue
             share = self.line.share[k - 1]  # link k is share * R_line: write 16/rline, not rline*0.0625
             inv = round(1.0 / share)
-            i = Sym(f"v({a},{b})") * inv / R_line if inv * share == 1.0 else Sym(f"v({a},{b})") / (share * R_line)
+            v = Sym(f"v({a},{b})")
+            i = link(v, inv) if inv * share == 1.0 else v / (share * R_line)
             net.element(f"Bl{k}", a, b, f"i={i}")
         v2 = sum((Sym(f"v(v{k},ret)") ** 2 for k in range(1, N + 1)), 0.0)
         net.comment("mean squared segment voltage <v^2> [V^2] (the Maxwell stress is e(lam) <v^2>)")
