@@ -7,9 +7,8 @@ one curve per method, each curve a tolerance grid, against a self-converged refe
 Methods, all on the same equations (see the runners below): dynsim's compiled path
 (:func:`dynsim.ida_direct.integrate_direct`), dynsim's scikit-sundae path (``Simulation.run``),
 ``scipy.integrate.solve_ivp`` BDF, Radau and LSODA on ``DeaSystem.rhs`` with its analytic Jacobian, and
-ngspice on the exported deck (``.options pivrel=1e-12``, the tuned deck of item 4), sweeping its maximum step
-and reltol; plus ngspice on the same deck with the line's two laws on shared nodes (:func:`shared_law_deck`,
-the export change this benchmark measured: 5-6x faster, same answer). Every timed call includes reading the
+ngspice on the exported deck (``.options pivrel=1e-12`` and the line's two laws on shared nodes, the tuned
+deck of item 4), sweeping its maximum step and reltol. Every timed call includes reading the
 stretch and the current. Errors: max over the samples, the stretch relative to its swing, the current
 (after the first 20 % of the run) relative to its AC amplitude, against dynsim's compiled path at rtol 1e-11,
 itself checked against Radau at rtol 1e-10 (a second, independent integrator). ngspice's errors are taken at
@@ -162,24 +161,6 @@ class Reference:
         return {n: v[keep][first][idx] for n, v in out.items()}
 
 
-def shared_law_deck(deck: str, N: int) -> str | None:
-    """The exported deck with the line resistance and the segment capacitance evaluated once per Newton
-    iteration, on two nodes, instead of inside each of the N link sources and N capacitors (ngspice expands
-    a ``.func`` in place: 2N copies of the percolation law's ``pow``). The nodes hold ``rline(lam0)/rline(lam) - 1``
-    and ``cseg(lam)/cseg(lam0) - 1``: zero at rest, so that ``uic``'s start at 0 V is the rest state. None where
-    the deck does not have the form this rewrite knows (memory electrodes, ideal electrodes)."""
-    link, cap, lam = "/rline(lam0+v(x))", "Q={cseg(lam0+v(x))*", "Blam lam 0 v=lam0+v(x)\n"
-    links = deck.count(link)  # 0: a constant sheet resistance, rline is a .param
-    if links not in (0, N) or deck.count(cap) != N or lam not in deck:
-        return None
-    out = deck.replace(cap, "Q={cs0*(1+v(ncs))*")
-    nodes = ".param cs0={cseg(lam0)}\nBcs ncs 0 v=cseg(lam0+v(x))/cs0-1\n"
-    if links:
-        out = out.replace(link, "*(1+v(ngl))/rl0")
-        nodes += ".param rl0={rline(lam0)}\nBrl ngl 0 v=rl0/rline(lam0+v(x))-1\n"
-    return out.replace(lam, lam + nodes)
-
-
 # -- the grids ---------------------------------------------------------------------------------------------
 FULL = dict(dynsim=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], scipy=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8],
             # (reltol, maximum step in units of the deck's default: t_end / 10000, at most 1 / (200 f))
@@ -188,7 +169,7 @@ FULL = dict(dynsim=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], scipy=[1e-3, 1e-4
 QUICK = dict(dynsim=[1e-3, 1e-5, 1e-7], scipy=[1e-4, 1e-6], ngspice=[(1e-4, 4), (1e-4, 1)], reference_check=1e-9)
 TARGETS = {"stretch": 1e-4, "current": 1e-3}
 METHODS = ["dynsim compiled", "dynsim scikit-sundae", "scipy BDF", "scipy Radau", "scipy LSODA",
-           "ngspice tuned deck", "ngspice shared-law deck"]
+           "ngspice tuned deck"]
 
 
 def configs_for(case: Case, grid: dict, methods: list[str]) -> list[tuple[str, str, object]]:
@@ -205,11 +186,6 @@ def configs_for(case: Case, grid: dict, methods: list[str]) -> list[tuple[str, s
             for reltol, f in sorted(grid["ngspice"], key=lambda p: (-p[1], -p[0])):
                 h = f * case.default_max_step
                 run, deck = case.ngspice(reltol, h)
-                if m == "ngspice shared-law deck":
-                    deck = shared_law_deck(deck, case.N)
-                    if deck is None:
-                        break
-                    run = _ngspice_runner(case, deck)
                 out.append((m, f"reltol {reltol:.0e}, max step {h * 1e6:g} us", run))
     return out
 
@@ -292,7 +268,6 @@ def ratios(rows) -> list[dict]:
     out = []
     comparisons = [("dynsim compiled", "best scipy", [m for m in METHODS if m.startswith("scipy")]),
                    ("dynsim compiled", "ngspice tuned deck", ["ngspice tuned deck"]),
-                   ("dynsim compiled", "ngspice shared-law deck", ["ngspice shared-law deck"]),
                    ("dynsim compiled", "dynsim scikit-sundae", ["dynsim scikit-sundae"]),
                    ("dynsim scikit-sundae", "best scipy", [m for m in METHODS if m.startswith("scipy")])]
     for what, col in (("stretch", 3), ("current", 4)):
@@ -315,7 +290,7 @@ def ratio_text(r: dict) -> str:
 # -- plots ---------------------------------------------------------------------------------------------------
 STYLE = {"dynsim compiled": ("C0", "o", "-"), "dynsim scikit-sundae": ("C0", "s", "--"),
          "scipy BDF": ("C1", "^", "-"), "scipy Radau": ("C2", "v", "-"), "scipy LSODA": ("C3", "D", "-"),
-         "ngspice tuned deck": ("C4", "x", "-"), "ngspice shared-law deck": ("C5", "+", "--")}
+         "ngspice tuned deck": ("C4", "x", "-")}
 
 
 def _figure(ncols: int, width: float = 11.0):
@@ -389,9 +364,6 @@ def scaling(scene: str, Ns, t_ends, settings: dict, limits: dict, repeats: int, 
             return c.scipy(m.split()[1], settings["scipy"])
         reltol, f = settings["ngspice"]  # the step of the scene's own t_end: one step for every t_end
         run, deck = c.ngspice(reltol, f * case(c.N, None).default_max_step)
-        if m == "ngspice shared-law deck":
-            deck = shared_law_deck(deck, c.N)
-            return None if deck is None else _ngspice_runner(c, deck)
         return run
 
     N_t, t_list = t_ends
@@ -435,10 +407,9 @@ READING = """Reading (the run committed with this file; the per-step column of e
   step move the stretch error by 2 %). Each step costs ~3 Newton iterations, each evaluating every B
   source and behavioural capacitor: 0.5-0.9 ms per step at N = 64 and 6-11 ms at N = 512 on the exported
   deck (`pivrel=1e-12` keeps its LU at ~2N entries; under the default, 271,347 at N = 512). Evaluating the
-  percolation line resistance and the segment capacitance once per iteration on two nodes (the
-  shared-law deck) cut that 4-5x with the same errors: a change for the exporter
-  (`dynsim/blocks/electrode.py`, `spice`); the vhb_sine rows predate that rewrite's support of a constant
-  sheet resistance, so they have no shared-law curve."""
+  percolation line resistance and the segment capacitance once per iteration on two nodes cut that 4-5x
+  with the same errors (measured here as a rewrite of the deck, the "shared-law deck"); the exporter now
+  writes every deck that way (`dynsim/blocks/electrode.py`, `spice`), so the tuned deck is that deck."""
 
 
 # -- the report ------------------------------------------------------------------------------------------------
@@ -449,8 +420,7 @@ def section(cmd: str, cases: list, scale: list, scale_settings: dict, out_dir: P
          "log-log axes. Methods on the same equations: dynsim's compiled path (`dynsim.ida_direct`), its "
          "scikit-sundae path (`Simulation.run`), `solve_ivp` BDF / Radau / LSODA on `DeaSystem.rhs` with the "
          "analytic Jacobian, ngspice on the exported deck (`.options pivrel=1e-12`) over a grid of maximum "
-         "step and reltol, and ngspice on that deck with the line resistance and segment capacitance on two "
-         "shared nodes (`shared_law_deck`, a proposed export change). Each timed call includes reading the "
+         "step and reltol (the line resistance and segment capacitance on two shared nodes). Each timed call includes reading the "
          "stretch and the current. Errors: max over the samples, stretch relative to its swing, current (after "
          "20 % of the run) relative to its AC amplitude, against dynsim's compiled path at rtol 1e-11; ngspice's "
          "at its own time points. Times: medians of interleaved rounds (single times for runs over a quarter "
@@ -537,14 +507,14 @@ def main(argv=None) -> None:
         grid, cases, repeats, budget = QUICK, [("reference", 8)], a.repeats or 2, a.budget or 10.0
         Ns, t_ends = [1, 8, 64], (8, [0.025, 0.05])
         limits = {"dynsim compiled": (64, 1), "dynsim scikit-sundae": (64, 1), "scipy LSODA": (8, 0.05),
-                  "ngspice shared-law deck": (8, 0.025)}
+                  "ngspice tuned deck": (8, 0.025)}
         sst = dict(dynsim=1e-5, scipy=1e-6, ngspice=(1e-4, 4))
     else:
         grid, repeats, budget = FULL, a.repeats or 3, a.budget or 60.0
         cases = [("reference", 64), ("reference", 512), ("vhb_sine", 64), ("vhb_sine", 512)]
         Ns, t_ends = [1, 4, 16, 64, 256, 1024, 4096], (64, [0.025, 0.05, 0.1, 0.2, 0.4])
         limits = {"dynsim compiled": (4096, 1), "dynsim scikit-sundae": (4096, 1), "scipy LSODA": (256, 0.4),
-                  "scipy BDF": (1024, 0.4), "ngspice tuned deck": (64, 0.1), "ngspice shared-law deck": (256, 0.2)}
+                  "scipy BDF": (1024, 0.4), "ngspice tuned deck": (256, 0.2)}
         sst = dict(dynsim=1e-5, scipy=1e-6, ngspice=(1e-4, 1))
     cmd = "PYTHONPATH=. .venv/bin/python benchmarks/bench_work_precision.py" + (" --quick" if a.quick else "")
     done, summary = [], {"cases": [], "scaling": [], "command": cmd, "scaling_settings": sst}

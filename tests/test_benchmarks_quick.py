@@ -31,7 +31,7 @@ def test_every_ratio_is_computed_and_finite(quick):
     against = {(r["error"], r["against"]) for r in case["ratios"]}
     # both error targets, against the best scipy method, both ngspice decks and the scikit-sundae path
     for error in ("stretch", "current"):
-        for other in ("best scipy", "ngspice tuned deck", "ngspice shared-law deck", "dynsim scikit-sundae"):
+        for other in ("best scipy", "ngspice tuned deck", "dynsim scikit-sundae"):
             assert (error, other) in against, (error, other)
     for r in case["ratios"]:
         assert r["ratio"] is not None and math.isfinite(r["ratio"]) and r["ratio"] > 0, r
@@ -43,7 +43,7 @@ def test_every_method_ran_with_finite_errors_and_the_reference_converged(quick):
     (case,) = res["cases"]
     methods = {row[0] for row in case["rows"]}
     assert methods == {"dynsim compiled", "dynsim scikit-sundae", "scipy BDF", "scipy Radau", "scipy LSODA",
-                       "ngspice tuned deck", "ngspice shared-law deck"}
+                       "ngspice tuned deck"}
     for method, setting, wall, e_stretch, e_current, _steps in case["rows"]:
         assert wall > 0 and math.isfinite(e_stretch) and math.isfinite(e_current), (method, setting)
     # the second reference (Radau, an independent integrator) agrees far below the targets: a reference
