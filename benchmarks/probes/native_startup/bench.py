@@ -1,0 +1,42 @@
+"""Interleaved fresh-process wall times (measured from outside: spawn to exit) of the start-up cases.
+usage: python bench.py ROUNDS. Prints per-case median, min, max and the per-round table; writes bench.json."""
+import json, os, statistics, subprocess, sys, time
+PY = "/work/main/.venv/bin/python"
+WT = "/work/wt/merge12"
+HERE = os.path.dirname(os.path.abspath(__file__))
+env = dict(os.environ, PYTHONPATH=WT)
+FLOOR = HERE + "/floor/floor_cli.py"
+RUN = ["run", "vhb_sine", "--no-plots", "--out"]
+cases = {
+    "python -c pass": [PY, "-c", "pass"],
+    "import numpy": [PY, "-c", "import numpy"],
+    "import numba": [PY, "-c", "import numba"],
+    "import llvmlite.binding": [PY, "-c", "import llvmlite.binding"],
+    "import scipy.optimize": [PY, "-c", "import scipy.optimize"],
+    "demo .so: numpy + load + IDA solve (Python step loop)": [PY, HERE + "/demo.py", "--loader", "so"],
+    "demo MCJIT: numpy + llvmlite + load + IDA solve": [PY, HERE + "/demo.py", "--loader", "mcjit"],
+    "floor CLI, .so (no numba, no scipy.optimize, no sksundae)": [PY, FLOOR, *RUN, HERE + "/o_f1"],
+    "floor CLI, MCJIT (no numba, no scipy.optimize, no sksundae)": [PY, FLOOR, "--mcjit", *RUN, HERE + "/o_f2"],
+    "floor CLI, .so, real scipy.optimize": [PY, FLOOR, "--scipy", *RUN, HERE + "/o_f3"],
+    "import dynsim (today)": [PY, "-c", "import dynsim"],
+    "first run today: import dynsim + Simulation(vhb_sine).run()": [PY, "-c", "import dynsim; from dynsim import builtin; from dynsim.simulation import Simulation; Simulation(builtin.load('vhb_sine')).run()"],
+    "dynsim run vhb_sine --no-plots (today)": [PY, "-m", "dynsim.cli", *RUN, HERE + "/o"],
+}
+rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 7
+times = {k: [] for k in cases}
+for k, cmd in cases.items():  # one warm-up round (page cache, numba cache)
+    subprocess.run(cmd, cwd=WT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+for r in range(rounds):
+    for k, cmd in cases.items():
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, cwd=WT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        dt = time.perf_counter() - t0
+        if p.returncode != 0 or ("demo" in k and "ok=True" not in p.stdout):
+            sys.exit(f"{k} failed: {p.stdout}\n{p.stderr}")
+        times[k].append(dt)
+    print(f"round {r + 1}: load {os.getloadavg()[0]:.2f}", flush=True)
+res = {k: dict(median=statistics.median(v), min=min(v), max=max(v), all=v) for k, v in times.items()}
+json.dump(res, open(HERE + f"/bench-{time.strftime('%H%M')}.json", "w"), indent=1)
+w = max(map(len, cases))
+for k, v in res.items():
+    print(f"{k:<{w}}  median {v['median']:.3f}  min {v['min']:.3f}  max {v['max']:.3f}")
