@@ -31,6 +31,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import importlib.util
+import itertools
 import os
 import time
 from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_long, c_void_p
@@ -646,9 +647,9 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     mass = system.mass
     stepping = output_times is None or system.needs_step_hook
-    S._refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
-    edges = np.array([0.0, *system.breakpoints(t_end), t_end])
-    outs = None if output_times is None else S._clear_times(output_times, edges, t_end)
+    n_edges = S._refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes,
+                                  compiled=True)
+    outs = None if output_times is None else S._output_times(output_times, t_end)
     window = S.budget_window(t_end, max_outputs)
     if y0 is None:
         y, yp = system.initial_state()
@@ -656,7 +657,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
         y = np.array(y0, float)
         yp = system.consistent_derivative(0.0, y)
     log = S._EventLog(system, names, g, dirs, policy, voltage_of, t_end)
-    rows = _StepRows(system.n, max_outputs - len(edges) if output_times is None else 0) if stepping else S._Rows(0)
+    rows = _StepRows(system.n, max_outputs - n_edges if output_times is None else 0) if stepping else S._Rows(0)
     rows.add(0.0, y, yp, system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
@@ -667,16 +668,16 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
             solver = _Solver(system, tol, storage, max_order, max_step, first_step, names, dirs, pull_in_stretch)
             solver.max_num_steps = max_num_steps
             solver.stops = [policy.get(nm, "stop") == "stop" for nm in names]
-        for a, b in zip(edges[:-1], edges[1:]):
+        for a, b in itertools.pairwise(S.interval_edges(system, t_end)):  # lazily: no list of every edge
             if log.stopped:
                 break
-            if b - a <= 0.0:
+            if b <= a:  # t_end <= 0
                 continue
             stats["integration_intervals"] += 1
             if a > 0.0:
                 stats["restarts"] += 1
                 yp = system.rhs(a, y) * mass  # consistent derivative after the corner (solve.integrate)
-            inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
+            inside = np.zeros(0) if outs is None else S._inside(outs, a, b, t_end)
             solver.start(a, y, yp)
             solver._check(solver.lib.IDASetStopTime(solver.mem, b), "IDASetStopTime")
             try:

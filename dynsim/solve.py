@@ -25,9 +25,11 @@ failure policy.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,11 +50,9 @@ MAX_BREAKPOINTS = 10**5
 SAME_TIME = 1e3 * np.finfo(float).eps
 # Bytes per stored row and state: y and y' (2 x 8) held while integrating and once more when the
 # intervals are joined; per row and segment: the output evaluation's per-segment arrays (charge, voltage,
-# their product). Per breakpoint: a Python float in the breakpoint set, its sorted list and the edge list
-# (measured: 83 bytes).
+# their product).
 _BYTES_PER_ROW_STATE = 32
 _BYTES_PER_ROW_SEGMENT = 24
-_BYTES_PER_BREAKPOINT = 100
 
 
 @dataclass
@@ -178,8 +178,8 @@ def _ida(call, *args, **kwargs):
 
 # -- memory ---------------------------------------------------------------------------------------------
 def breakpoint_count(system: DeaSystem, t_end: float) -> tuple[int, str, object]:
-    """An upper bound of the number of restart edges in (0, t_end), computed without listing them, the scene
-    key that sets it and that key's value. It counts what :meth:`DeaSystem.breakpoints` lists
+    """An upper bound of the number of restart edges in (0, t_end), computed without generating them, the
+    scene key that sets it and that key's value. It counts what :meth:`DeaSystem.iter_breakpoints` yields
     (tests/test_solve.py checks the two against each other for every waveform)."""
     d, load = system.scene.drive, system.scene.load
     counts = {("drive.start_s", d.start_s): 0, ("drive.frequency_Hz", d.frequency_Hz): 0,
@@ -198,50 +198,80 @@ def breakpoint_count(system: DeaSystem, t_end: float) -> tuple[int, str, object]
     return sum(counts.values()), key, value
 
 
-def memory_estimate(system: DeaSystem, storage: str, rows: int, breakpoints: int) -> dict[str, float]:
-    """Bytes a run holds at its peak, by item.
+def newton_matrix_bytes(n: int, storage: str, band: int, compiled: bool) -> float:
+    """Bytes of the Newton matrix of an ``n``-state system with half-bandwidth ``band`` on a solve path.
 
-    scikit-sundae hands ``jacfn`` a dense n x n array on every path, band included (measured: the whole array
-    is resident after the first Jacobian, 1.0 x 8 n**2 bytes on the band path; the dense path adds its
-    SUNDenseMatrix, 2.0 x 8 n**2); the stored rows (see ``_BYTES_PER_ROW_*``); the breakpoints."""
+    scikit-sundae (``compiled`` False) hands ``jacfn`` a dense n x n array on every path, band included
+    (measured: the whole array is resident after the first Jacobian; the dense path adds its
+    SUNDenseMatrix: 2 x 8 n**2). The compiled path (:mod:`dynsim.ida_direct`) writes SUNDIALS' own matrix:
+    8 n**2 dense; on the band path a SUNBandMatrix of n columns of ``smu + ml + 1`` entries (its LU needs the
+    upper bandwidth ``smu = mu + ml``) plus a pointer per column, O(n band), and no n x n buffer at all."""
+    band_bytes = 8.0 * n * (min(n - 1, 2 * band) + band + 2) if storage == "band" else 0.0
+    dense_bytes = 8.0 * n * n
+    if compiled:
+        return dense_bytes if storage == "dense" else band_bytes
+    return 2.0 * dense_bytes if storage == "dense" else dense_bytes + band_bytes
+
+
+def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool = False) -> dict[str, float]:
+    """Bytes a run holds at its peak, by item: the Newton matrix (:func:`newton_matrix_bytes`, on the compiled
+    path or scikit-sundae's) and the stored rows (see ``_BYTES_PER_ROW_*``; every interval edge is a row).
+    The breakpoints themselves cost nothing: they are generated lazily."""
     n, N = system.n, system.N
-    return {"jacobian": 8.0 * n * n * (2 if storage == "dense" else 1),
-            "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW_SEGMENT * N),
-            "breakpoints": float(_BYTES_PER_BREAKPOINT * breakpoints)}
+    return {"jacobian": newton_matrix_bytes(n, storage, system.K + 2, compiled),
+            "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW_SEGMENT * N)}
 
 
-def check_memory(system: DeaSystem, storage: str, rows: int, breakpoints: int, limit_bytes: float,
-                 keys: dict[str, tuple[str, object]]) -> dict[str, float]:
-    """Refuse (SceneError) a run whose estimated memory exceeds ``limit_bytes``, naming the key (``keys``:
-    item -> (key, value)) of the largest item; return the estimate."""
-    est = memory_estimate(system, storage, rows, breakpoints)
+def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_bytes: float,
+                 keys: dict[str, tuple[str, object]], compiled: bool = False, why_not_compiled=None) -> dict[str, float]:
+    """Refuse (SceneError) a run whose estimated memory exceeds ``limit_bytes``, naming the key of the largest
+    item (``keys``: 'outputs' and 'edges' -> (key, value); rows that are mostly the ``edges`` restart edges name
+    the edges' key); return the estimate. ``why_not_compiled``: a function giving the reason the compiled
+    path does not run the system (said when scikit-sundae's dense buffer on the band path is what is too
+    large)."""
+    est = memory_estimate(system, storage, rows, compiled)
     total = sum(est.values())
     if total > limit_bytes:
         item = max(est, key=est.get)
-        if item == "outputs" and breakpoints > rows / 2:  # the rows are mostly edges
-            item = "breakpoints"
+        if item == "outputs" and edges > rows / 2:  # the rows are mostly edges
+            item = "edges"
         key, value = {"jacobian": ("analysis.segments", system.N), **keys}[item]
         parts = ", ".join(f"{k} {v / 2**30:.3g} GiB" for k, v in est.items())
+        note = ""
+        if item == "jacobian" and storage == "band" and not compiled:
+            why = why_not_compiled() if why_not_compiled is not None else "unknown"
+            note = ("; scikit-sundae hands its Jacobian callback a dense n x n array even on the band path; the "
+                    "compiled IDA path stores only the band, " +
+                    (f"but does not cover this scene ({why})" if why else "and runs this scene with solver = 'auto' (the default)"))
         raise SceneError(key, value, f"a size whose estimated memory fits analysis.memory_limit_bytes = "
                                      f"{limit_bytes:.4g} (estimated {total / 2**30:.3g} GiB: {parts}; {rows} rows of "
-                                     f"{system.n} states, {breakpoints} restart edges); make it smaller or raise "
+                                     f"{system.n} states, {edges} restart edges{note}); make it smaller or raise "
                                      f"analysis.memory_limit_bytes")
     return est
 
 
 def _refuse_oversized(system: DeaSystem, t_end: float, storage: str, max_outputs: int, output_times,
-                      limit_bytes: float) -> None:
-    """Before anything is allocated: refuse more restart edges than a run can take (counted, not listed)
-    and a run whose estimated memory exceeds ``limit_bytes``."""
-    n_edges, edge_key, edge_value = breakpoint_count(system, t_end)
-    if n_edges > MAX_BREAKPOINTS:
+                      limit_bytes: float, compiled: bool = False, why_not_compiled=None) -> int:
+    """Before anything is allocated: refuse more restart edges than a run can take (bounded by
+    :func:`breakpoint_count` first, then counted one by one from the lazy stream, never listed) and a run
+    whose estimated memory on its path (``compiled``: :mod:`dynsim.ida_direct`, else scikit-sundae) exceeds
+    ``limit_bytes``. Returns the number of interval edges, 0 and t_end included."""
+    n_max, edge_key, edge_value = breakpoint_count(system, t_end)
+    if n_max > MAX_BREAKPOINTS:
         raise SceneError(edge_key, edge_value, f"at most {MAX_BREAKPOINTS} restart edges before t_end = {t_end:g} s "
-                                               f"(each restarts IDA and is an output row); this makes {n_edges}: "
+                                               f"(each restarts IDA and is an output row); this makes {n_max}: "
                                                f"fewer periods or stairs, or a shorter analysis.t_end_s")
+    n_edges = 2 + sum(1 for _ in system.iter_breakpoints(t_end))
     requested = max_outputs if output_times is None else len(output_times)
     rows_key = ("analysis.output_points", max_outputs) if output_times is None else ("output_times", f"{requested} times")
-    check_memory(system, storage, requested + n_edges + 2, n_edges, limit_bytes,
-                 {"outputs": rows_key, "breakpoints": (edge_key, edge_value)})
+    check_memory(system, storage, requested + n_edges, n_edges - 2, limit_bytes,
+                 {"outputs": rows_key, "edges": (edge_key, edge_value)}, compiled, why_not_compiled)
+    return n_edges
+
+
+def interval_edges(system: DeaSystem, t_end: float) -> Iterator[float]:
+    """The edges of the integration intervals, lazily and in time order: 0, every restart time, ``t_end``."""
+    return itertools.chain((0.0,), system.iter_breakpoints(t_end), (t_end,))
 
 
 # -- the Newton matrix ------------------------------------------------------------------------------------
@@ -372,16 +402,18 @@ class _Rows:
         return tuple(joined)
 
 
-def _clear_times(times: np.ndarray, edges: np.ndarray, t_end: float) -> np.ndarray:
-    """Requested output times inside (0, t_end), increasing, without those within rounding of an interval
-    edge (the edge is a row itself; IDA refuses an output that close to its start)."""
+def _output_times(times, t_end: float) -> np.ndarray:
+    """Requested output times inside (0, t_end), increasing, each once."""
     times = np.unique(np.asarray(times, float))
-    times = times[(times > 0.0) & (times < t_end)]
-    if len(times) == 0:
-        return times
-    k = np.clip(np.searchsorted(edges, times), 1, len(edges) - 1)
-    gap = np.minimum(times - edges[k - 1], edges[k] - times)
-    return times[gap > SAME_TIME * np.maximum(np.abs(times), t_end)]
+    return times[(times > 0.0) & (times < t_end)]
+
+
+def _inside(times: np.ndarray, a: float, b: float, t_end: float) -> np.ndarray:
+    """The increasing ``times`` inside the interval (a, b), without those within rounding of its edges (the
+    edge is a row itself; IDA refuses an output that close to its start)."""
+    inside = times[np.searchsorted(times, a, side="right"):np.searchsorted(times, b, side="left")]
+    gap = np.minimum(inside - a, b - inside)
+    return inside[gap > SAME_TIME * np.maximum(np.abs(inside), t_end)]
 
 
 # -- events ---------------------------------------------------------------------------------------------
@@ -478,9 +510,9 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     mass = system.mass
     stepping = output_times is None or system.needs_step_hook
 
-    _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
-    edges = np.array([0.0, *system.breakpoints(t_end), t_end])
-    outs = None if output_times is None else _clear_times(output_times, edges, t_end)
+    n_edges = _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes,
+                                why_not_compiled=lambda: _why_not_compiled(system, policy, pull_in_stretch))
+    outs = None if output_times is None else _output_times(output_times, t_end)
 
     residual = system.residual_function()
     last_t = [0.0, 0]  # last residual time, distinct residual times (= step attempts; no step counter exposed)
@@ -514,7 +546,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         y = np.array(y0, float)
         yp = system.consistent_derivative(0.0, y)  # the algebraic states' rates too (dynsim.initial)
     log = _EventLog(system, names, g, dirs, policy, voltage_of, t_end)
-    rows = _Rows(max_outputs - len(edges) if output_times is None else 0)
+    rows = _Rows(max_outputs - n_edges if output_times is None else 0)
     rows.add(0.0, y, yp, system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
@@ -522,16 +554,16 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
 
     wall0 = time.perf_counter()
     solver = None if log.stopped else IDA(resfn, **options)
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(interval_edges(system, t_end)):  # lazily: no list of every edge
         if log.stopped:
             break
-        if b - a <= 0.0:
+        if b <= a:  # t_end <= 0 (the restart times are increasing, inside (0, t_end))
             continue
         stats["integration_intervals"] += 1
         if a > 0.0:
             stats["restarts"] += 1
             yp = system.rhs(a, y) * mass  # consistent derivative after the corner
-        inside = np.zeros(0) if outs is None else outs[(outs > a) & (outs < b)]
+        inside = np.zeros(0) if outs is None else _inside(outs, a, b, t_end)
         try:
             if stepping:
                 y, yp, nfev, njev, steps = _interval_stepping(solver, system, a, b, y, yp, inside, rows, log,
@@ -673,13 +705,18 @@ def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: 
 
 
 # -- failures -------------------------------------------------------------------------------------------
+def _why_not_compiled(system: DeaSystem, policy: dict, pull_in_stretch: float | None) -> str:
+    """Why the compiled path cannot run this system (:func:`dynsim.ida_direct.available_for`); empty if it can."""
+    from . import ida_direct  # lazy: ida_direct imports this module
+
+    return ida_direct.available_for(system, policy, pull_in_stretch).reason
+
+
 def _drive_hint(system: DeaSystem, window: tuple) -> str:
     """A hint naming the drive when its voltage is not finite at the failure: at the times in ``window``,
     across the span they cover, at the start and at the breakpoints."""
     lo, hi = min(window), max(window)
-    probes = [*window, 0.0, *np.linspace(lo, hi, 65)]
-    if breakpoint_count(system, hi)[0] <= 10000:
-        probes += list(system.breakpoints(hi))
+    probes = [*window, 0.0, *np.linspace(lo, hi, 65), *itertools.islice(system.iter_breakpoints(hi), 10000)]
     for t in sorted(probes):  # the earliest bad time is named
         try:
             v = system.waveform(float(t))

@@ -21,6 +21,7 @@ import time
 import numpy as np
 from sksundae.ida import IDA
 
+from .blocks.drive import NextBreakpoint
 from .circuit import mna
 from .circuit.controllers import ControllerRuntime
 from .circuit.standalone import Scales, implied_controllers
@@ -160,14 +161,14 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
     rows.add(0.0, y, yp, system.lam_max)
     outs = None if output_times is None else np.asarray(output_times, float)
     j_out = 0 if outs is None else int(np.searchsorted(outs, 0.0, side="right"))
-    edges = [b for b in system.breakpoints(t_end) if 0.0 < b < t_end] + [t_end]
+    edges = NextBreakpoint(system.iter_breakpoints(t_end), t_end)
     stats = {"steps": 0, "restarts": 0, "residual_evaluations": 0, "jacobian_evaluations": 0,
              "integration_intervals": 0}
     t = 0.0
     hook = system.needs_step_hook
     while t < t_end and not stopped[0]:
         deadline = min((m.deadline() for m in machines), default=math.inf)
-        t_stop = min(next((b for b in edges if b > t * (1.0 + 1e-12)), t_end), deadline, t_end)
+        t_stop = min(edges.after(t * (1.0 + 1e-12)), deadline, t_end)
         seg[0] = t0 = t
         tau_stop = t_stop - t0
         stats["integration_intervals"] += 1

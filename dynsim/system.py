@@ -32,13 +32,14 @@ The start (:meth:`DeaSystem.initial_state`) is the scene's ``[initial]`` section
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import kernel
 from .circuit import mna
-from .blocks.drive import SourcePort, Waveform
+from .blocks.drive import SourcePort, Waveform, merged_breakpoints
 from .blocks.electrode import ElectrodeLineBlock, LineGeometry, SheetResistance
 from .blocks.membrane import MembraneBlock
 from .errors import SceneError
@@ -189,11 +190,13 @@ class DeaSystem:
         inside = (t >= self._lam_t[0]) & (t < self._lam_t[-1])
         return lam, np.where(inside, slopes[k], 0.0)
 
-    def breakpoints(self, t_end: float) -> list[float]:
-        pts = set(self.port.breakpoints(t_end) if self.circuit is None else self.circuit.breakpoints(t_end))
+    def iter_breakpoints(self, t_end: float) -> Iterator[float]:
+        """The restart times in (0, t_end), increasing, each once, generated lazily: the drive's (or the drive
+        circuit's) corners merged with the prescribed stretch history's."""
+        streams = [self.port.iter_breakpoints(t_end) if self.circuit is None else self.circuit.iter_breakpoints(t_end)]
         if self.prescribed:
-            pts |= {float(x) for x in self._lam_t if 0.0 < x < t_end}
-        return sorted(pts)
+            streams.append(sorted(float(x) for x in self._lam_t))
+        return merged_breakpoints(streams, t_end)
 
     # -- initial state --------------------------------------------------------------------------------------
     def initial_state(self, initial=None) -> tuple[np.ndarray, np.ndarray]:

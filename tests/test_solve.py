@@ -108,7 +108,7 @@ def test_step_rows_are_idas_own_steps_and_agree_with_its_interpolation(name, cha
     assert abs(la["source_energy_J"] - lb["source_energy_J"]) <= 10 * rtol * abs(la["source_energy_J"])
     # the uniform grid gets edges as rows too, and all count the same integration intervals
     u = Simulation(uniform(sc)).run()
-    edges = a.system.breakpoints(0.05)
+    edges = list(a.system.iter_breakpoints(0.05))
     for r in (a, b, u):
         assert np.all(np.diff(r.t) > 0) and r.t[0] == 0.0 and r.t[-1] == 0.05
         assert all(np.any(r.t == e) for e in edges)
@@ -144,7 +144,7 @@ def test_output_time_within_rounding_of_a_breakpoint_runs():
                           "analysis": {"kind": "transient", "t_end_s": t_end, "output_points": 51, "segments": 2,
                                        "output_grid": "uniform"}})
     sim = Simulation(sc)
-    edges = np.array(sim.system.breakpoints(t_end))
+    edges = np.fromiter(sim.system.iter_breakpoints(t_end), float)
     gaps = np.linspace(0.0, t_end, 51)[:, None] - edges[None, :]
     assert np.any((gaps > 0) & (gaps < 1e-15))  # the case that failed
     r = sim.run()
@@ -209,19 +209,35 @@ def test_unmapped_ida_flag_is_translated():
 
 
 # -- memory (issue 13 item 3) -----------------------------------------------------------------------------
-@pytest.mark.parametrize("changes, key", [
-    ({"analysis": {"segments": 100000}}, "analysis.segments"),
-    ({"analysis": {"output_points": 10**7}}, "analysis.output_points"),
-    ({"drive": {"waveform": "square", "frequency_Hz": 1e9}, "analysis": {"t_end_s": 1.0}}, "drive.frequency_Hz"),
-    ({"drive": {"waveform": "square", "frequency_Hz": 1e5}, "analysis": {"t_end_s": 2.0}}, "drive.frequency_Hz"),
+@pytest.mark.parametrize("changes, solver, key", [
+    # scikit-sundae's dense n x n Jacobian buffer (74.5 GiB) on the band path
+    ({"analysis": {"segments": 100000}}, "scikit", "analysis.segments"),
+    # the compiled path stores only the band (0.01 GiB): what is too large are 1000 rows of 1e5 states
+    ({"analysis": {"segments": 100000}}, "compiled", "analysis.output_points"),
+    ({"analysis": {"output_points": 10**7}}, None, "analysis.output_points"),
+    ({"drive": {"waveform": "square", "frequency_Hz": 1e9}, "analysis": {"t_end_s": 1.0}}, None, "drive.frequency_Hz"),
+    ({"drive": {"waveform": "square", "frequency_Hz": 1e5}, "analysis": {"t_end_s": 2.0}}, None, "drive.frequency_Hz"),
 ])
-def test_oversized_runs_are_refused_fast_naming_the_key(changes, key):
+def test_oversized_runs_are_refused_fast_naming_the_key(changes, solver, key):
     t0 = time.perf_counter()
     with pytest.raises(SceneError) as err:
-        Simulation(builtin.load("vhb_step").replace(**changes)).run()
+        Simulation(builtin.load("vhb_step").replace(**changes)).run(solver=solver)
     assert time.perf_counter() - t0 < 1.0
     assert err.value.key == key
     assert "memory_limit_bytes" in str(err.value) or "restart edges" in str(err.value)
+    if key == "analysis.segments":  # the way out is named
+        assert "compiled IDA path stores only the band" in str(err.value)
+
+
+def test_a_band_scene_off_the_compiled_path_is_refused_for_the_dense_buffer_saying_why():
+    """A user drive function has no compiled twin: its band scene runs on scikit-sundae, whose dense n x n
+    buffer is estimated and named, with the reason the compiled path does not cover it."""
+    sc = builtin.load("vhb_step").replace(analysis={"segments": 30000},
+                                           drive={"waveform": "function", "function": "math:sin"})
+    with pytest.raises(SceneError) as err:
+        Simulation(sc).run()
+    assert err.value.key == "analysis.segments"
+    assert "does not cover this scene (drive.waveform = 'function' has no compiled twin)" in str(err.value)
 
 
 def test_quasistatic_points_are_refused_above_the_limit():
@@ -233,26 +249,29 @@ def test_quasistatic_points_are_refused_above_the_limit():
     assert len(ok.stretch) == 5000
 
 
-def test_a_run_just_under_its_memory_limit_works_and_the_estimate_bounds_it():
-    """The band path with 300 segments: the estimate covers the numpy memory the run allocates (traced),
-    a limit 1 % above it runs, 1 % below it is refused."""
+@pytest.mark.parametrize("solver", ["scikit", "compiled"])
+def test_a_run_just_under_its_memory_limit_works_and_the_estimate_bounds_it(solver):
+    """The band path with 300 segments, on each solve path with its own estimate: the estimate covers the
+    numpy memory the run allocates (traced; the compiled path's band matrix is SUNDIALS' own, measured by RSS
+    in the report of issue 13 item 3), a limit 1 % above it runs, 1 % below it is refused."""
     import tracemalloc
 
     sc = builtin.load("vhb_step").replace(analysis={"segments": 300, "t_end_s": 0.005, "output_points": 200})
     sim = Simulation(sc)
     assert sim.plan.storage == "band"
-    est = sum(memory_estimate(sim.system, "band", 200 + 2 + 2, 2).values())
+    n_edges = 2 + 2  # the start, the step's two corners, the end: each a row
+    est = sum(memory_estimate(sim.system, "band", 200 + n_edges, compiled=solver == "compiled").values())
     tracemalloc.start()
     try:
         tracemalloc.reset_peak()
         base = tracemalloc.get_traced_memory()[0]
-        Simulation(sc.replace(analysis={"memory_limit_bytes": 1.01 * est})).run()
+        Simulation(sc.replace(analysis={"memory_limit_bytes": 1.01 * est})).run(solver=solver)
         peak = tracemalloc.get_traced_memory()[1] - base
     finally:
         tracemalloc.stop()
     assert peak < est, (peak, est)
     with pytest.raises(SceneError):
-        Simulation(sc.replace(analysis={"memory_limit_bytes": 0.99 * est})).run()
+        Simulation(sc.replace(analysis={"memory_limit_bytes": 0.99 * est})).run(solver=solver)
 
 
 @pytest.mark.parametrize("drive, load", [
@@ -268,7 +287,7 @@ def test_breakpoint_count_bounds_the_listed_breakpoints(drive, load):
     sc = Scene.from_dict({"drive": drive, "load": load, "analysis": {"kind": "transient", "t_end_s": 0.01}})
     system = Simulation(sc).system
     n, key, value = breakpoint_count(system, 0.01)
-    listed = len(system.breakpoints(0.01))
+    listed = sum(1 for _ in system.iter_breakpoints(0.01))
     assert listed <= n <= listed + 4, (n, listed)
 
 

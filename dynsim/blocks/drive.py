@@ -20,8 +20,10 @@ the standard voltage-driven lumped model (e.g. Sheng et al. 2014); no stiff dumm
 
 from __future__ import annotations
 
+import heapq
 import importlib
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,28 +135,32 @@ class Waveform:
         return -1.0
 
     # -- breakpoints ---------------------------------------------------------------------------------------
-    def breakpoints(self, t_end: float) -> list[float]:
-        """Times in (0, t_end) where the waveform has a corner: the integration restarts there."""
+    def iter_breakpoints(self, t_end: float) -> Iterator[float]:
+        """The times in (0, t_end) where the waveform has a corner, increasing, each once, generated lazily
+        (O(1) memory: a square wave at 1 GHz over a second has 4e9 of them): the integration restarts there.
+
+        A periodic waveform's corners are a few arithmetic streams ``start + k T + offset`` (each increasing
+        in ``k``, whatever the offsets' order), merged."""
         d = self.drive
         w = d.waveform
-        pts: list[float] = []
         if w in ("step", "ramp"):
-            pts = [d.start_s, d.start_s + d.rise_s]
+            streams = [iter((d.start_s,)), iter((d.start_s + d.rise_s,))]
         elif w == "square":
             T = 1.0 / d.frequency_Hz
             tr = min(d.rise_s, 0.25 * T)
-            k = 0
-            while d.start_s + k * T < t_end:
-                base = d.start_s + k * T
-                pts += [base, base + tr, base + d.duty * T, base + d.duty * T + tr]
-                k += 1
+            high = d.duty * T
+            streams = [_periodic(d.start_s, T, t_end, offsets) for offsets in ((), (tr,), (high,), (high, tr))]
         elif w == "staircase":
-            for k in range(d.steps):
-                base = d.start_s + k * d.step_duration_s
-                pts += [base, base + d.rise_s]
+            streams = [_periodic(d.start_s, d.step_duration_s, t_end, offsets, d.steps) for offsets in ((), (d.rise_s,))]
         elif w == "pwl":
-            pts = list(self._pwl_t)
-        return sorted({p for p in pts if 0.0 < p < t_end})
+            streams = [iter(sorted(float(x) for x in self._pwl_t))]
+        else:  # dc, sine, a user function: smooth
+            streams = []
+        return merged_breakpoints(streams, t_end)
+
+    def breakpoints(self, t_end: float) -> list[float]:
+        """:meth:`iter_breakpoints` as a list, for a caller that writes every corner (a SPICE PWL source)."""
+        return list(self.iter_breakpoints(t_end))
 
     def peak_abs_V(self, t_end: float) -> float:
         """An upper bound of |v_s| over the run [V], for tolerance scales."""
@@ -171,6 +177,48 @@ class Waveform:
 
 def _ramp01(x: float) -> float:
     return 0.0 if x <= 0.0 else 1.0 if x >= 1.0 else x
+
+
+def _periodic(start: float, period: float, t_end: float, offsets: tuple[float, ...],
+              count: int | None = None) -> Iterator[float]:
+    """``start + k period`` plus the ``offsets`` one after the other, for k = 0, 1, ... (at most ``count``)
+    while before ``t_end``: an increasing stream (float addition of a fixed offset is monotone)."""
+    k = 0
+    while count is None or k < count:
+        p = start + k * period
+        for o in offsets:
+            p = p + o
+        if p >= t_end:
+            return
+        yield p
+        k += 1
+
+
+class NextBreakpoint:
+    """The first breakpoint after a time that never decreases, read from a lazy increasing stream (each
+    breakpoint is read once: O(1) memory and O(1) amortised per call)."""
+
+    def __init__(self, stream: Iterable[float], default: float):
+        self._stream, self.default = iter(stream), default
+        self._next = next(self._stream, None)
+
+    def after(self, t: float) -> float:
+        """The first breakpoint > ``t``; ``default`` when there is none."""
+        while self._next is not None and self._next <= t:
+            self._next = next(self._stream, None)
+        return self.default if self._next is None else self._next
+
+
+def merged_breakpoints(streams: Iterable[Iterable[float]], t_end: float) -> Iterator[float]:
+    """The increasing ``streams`` merged lazily into one increasing stream of the times in (0, t_end), each
+    once (:func:`heapq.merge`; equal times from several streams are one breakpoint)."""
+    last = None
+    for p in heapq.merge(*streams):
+        if p >= t_end:
+            return
+        if p > 0.0 and p != last:
+            yield float(p)
+            last = p
 
 
 @dataclass
@@ -209,8 +257,8 @@ class SourcePort:
         g = 1.0 / root**3  # d i0 / d i_lin
         return i0, g * di_dv, g * di_dr
 
-    def breakpoints(self, t_end: float) -> list[float]:
-        return self.waveform.breakpoints(t_end)
+    def iter_breakpoints(self, t_end: float) -> Iterator[float]:
+        return self.waveform.iter_breakpoints(t_end)
 
     def powers(self, t: float, ctx) -> dict:
         """Source power and the dissipation between source and tab [W] (MODEL.md section 9). The current is

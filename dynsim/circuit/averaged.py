@@ -155,7 +155,7 @@ def averaged_target(conv: BuckBoost | Flyback, t_end: float, capacitance, points
     C_of = capacitance if callable(capacitance) else (lambda t, c=float(capacitance): c)
     T = 1.0 / d.frequency_Hz if d.waveform in ("sine", "square") else t_end
     n = int(min(max(points_per_period * t_end / T, 200), 2_000_000))
-    t = np.union1d(np.linspace(0.0, t_end, n + 1), ref.breakpoints(t_end))
+    t = np.union1d(np.linspace(0.0, t_end, n + 1), np.fromiter(ref.iter_breakpoints(t_end), float))
     r = np.array([ref(x) for x in t])
     h = 0.5 * conv.band_V
     grid = np.linspace(0.0, 1.5 * max(np.max(np.abs(r)), 1.0), 301)  # the slew's voltage dependence, tabulated

@@ -34,12 +34,13 @@ element in plain Python from the dataclasses: the specification the kernel is te
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from ..blocks.drive import Waveform
+from ..blocks.drive import Waveform, merged_breakpoints
 from ..errors import SceneError, SolverError
 from .elements import (GROUND, ActuatorPort, Capacitor, Circuit, Coupling, CurrentSource, Diode, Inductor,
                        Resistor, Switch, VoltageSource)
@@ -562,11 +563,9 @@ class Assembly:
             sw[k] = 1.0 if getattr(self.elements[k], "initial_on", False) else 0.0
         return sw
 
-    def breakpoints(self, t_end: float) -> list[float]:
-        pts: set[float] = set()
-        for w in self.waveforms.values():
-            pts |= set(w.breakpoints(t_end))
-        return sorted(pts)
+    def iter_breakpoints(self, t_end: float) -> Iterator[float]:
+        """Every source's corners in (0, t_end), increasing, each once, generated lazily."""
+        return merged_breakpoints([w.iter_breakpoints(t_end) for w in self.waveforms.values()], t_end)
 
     # -- compiled evaluation ---------------------------------------------------------------------------------
     def rhs(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:

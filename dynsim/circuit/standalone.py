@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from sksundae.ida import IDA
 
+from ..blocks.drive import NextBreakpoint
 from ..errors import SceneError, SolverError
 from . import mna
 from .controllers import Condition, ControllerRuntime, Guard, State, StateMachine, Transition, comparator
@@ -281,11 +282,11 @@ def simulate(circuit: Circuit, t_end_s: float, actuator: FixedCapacitor | None =
     ts, ys, sws = [0.0], [y.copy()], [sw.copy()]
     outs = None if output_times is None else np.asarray(output_times, float)
     j_out = 0 if outs is None else int(np.searchsorted(outs, 0.0, side="right"))
-    edges = asm.breakpoints(t_end_s) + [t_end_s]
+    edges = NextBreakpoint(asm.iter_breakpoints(t_end_s), t_end_s)
     t, stopped = 0.0, False
     stats = {"steps": 0, "restarts": 0, "residual_evaluations": 0, "jacobian_evaluations": 0}
     while t < t_end_s and not stopped:
-        t_stop = min(next((b for b in edges if b > t * (1.0 + 1e-12)), t_end_s), rt.deadline(), t_end_s)
+        t_stop = min(edges.after(t * (1.0 + 1e-12)), rt.deadline(), t_end_s)
         seg[0] = t0 = t
         tau_stop = t_stop - t0
         solver.init_step(0.0, y, yp)
