@@ -2,7 +2,8 @@
 failure policy.
 
 - The integration restarts at every drive (and prescribed-stretch) breakpoint: IDA's error control assumes a
-  smooth residual inside each integration interval. Every interval edge is an output row.
+  smooth residual inside each integration interval. Every interval edge is an output row. The breakpoints
+  are generated lazily and the intervals taken one at a time (:func:`interval_edges`): no list of them.
 - Outputs, by default, are IDA's own accepted steps (its y and y' there), thinned uniformly in step index to
   at most ``max_outputs`` rows: IDA's steps are dense where the solution changes fast, so the rows resolve
   ringing, edges and a run that stops early. The start, every edge, every event and the stop are always
@@ -14,8 +15,9 @@ failure policy.
   Python (the memory is updated after each accepted step; the steps are counted); otherwise IDA's own loop
   runs in C.
 - Tolerances come from accuracy targets on named outputs (``Tolerances``), per state.
-- Before anything is allocated, the run's memory is estimated (scikit-sundae's n x n Jacobian buffer, the
-  stored rows, the breakpoints) and a run above ``memory_limit_bytes`` is refused with a SceneError naming
+- Before anything is allocated, the run's memory is estimated on its solve path (the stored rows and the
+  Newton matrix: scikit-sundae's dense n x n Jacobian buffer, or the compiled path's band storage,
+  :func:`newton_matrix_bytes`) and a run above ``memory_limit_bytes`` is refused with a SceneError naming
   the key that drives it.
 - A failed step raises :class:`~dynsim.errors.SolverError` with the time, the state and a hint for every
   IDA return flag; a non-finite drive voltage is named as the cause. Nothing is returned truncated.
@@ -223,7 +225,8 @@ def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool =
 
 
 def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_bytes: float,
-                 keys: dict[str, tuple[str, object]], compiled: bool = False, why_not_compiled=None) -> dict[str, float]:
+                 keys: dict[str, tuple[str, object]], compiled: bool = False,
+                 why_not_compiled=None) -> dict[str, float]:
     """Refuse (SceneError) a run whose estimated memory exceeds ``limit_bytes``, naming the key of the largest
     item (``keys``: 'outputs' and 'edges' -> (key, value); rows that are mostly the ``edges`` restart edges name
     the edges' key); return the estimate. ``why_not_compiled``: a function giving the reason the compiled
@@ -242,7 +245,8 @@ def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_b
             why = why_not_compiled() if why_not_compiled is not None else "unknown"
             note = ("; scikit-sundae hands its Jacobian callback a dense n x n array even on the band path; the "
                     "compiled IDA path stores only the band, " +
-                    (f"but does not cover this scene ({why})" if why else "and runs this scene with solver = 'auto' (the default)"))
+                    (f"but does not cover this scene ({why})" if why
+                     else "and runs this scene with solver = 'auto' (the default)"))
         raise SceneError(key, value, f"a size whose estimated memory fits analysis.memory_limit_bytes = "
                                      f"{limit_bytes:.4g} (estimated {total / 2**30:.3g} GiB: {parts}; {rows} rows of "
                                      f"{system.n} states, {edges} restart edges{note}); make it smaller or raise "

@@ -151,7 +151,8 @@ class Waveform:
             high = d.duty * T
             streams = [_periodic(d.start_s, T, t_end, offsets) for offsets in ((), (tr,), (high,), (high, tr))]
         elif w == "staircase":
-            streams = [_periodic(d.start_s, d.step_duration_s, t_end, offsets, d.steps) for offsets in ((), (d.rise_s,))]
+            streams = [_periodic(d.start_s, d.step_duration_s, t_end, offsets, d.steps)
+                       for offsets in ((), (d.rise_s,))]
         elif w == "pwl":
             streams = [iter(sorted(float(x) for x in self._pwl_t))]
         else:  # dc, sine, a user function: smooth
