@@ -134,3 +134,25 @@ def test_the_estimate_counts_every_edge_as_a_row_and_no_breakpoint_list():
     with pytest.raises(SceneError) as err:
         sim.run()
     assert err.value.key == "drive.frequency_Hz" and f"{n_bp} restart edges" in str(err.value)
+
+
+def test_the_spice_deck_writes_every_corner_and_refuses_more_than_a_run_could_take():
+    """The deck's PWL source has a corner at 0, at every breakpoint and at t_end; a 1 GHz square wave over a
+    second (4e9 corners, a deck of ~100 GB) is refused before any is listed, naming the frequency."""
+    from dynsim.spice.export import transient_deck
+
+    sc = builtin.load("vhb_step").replace(drive={"waveform": "square", "frequency_Hz": 1e3, "start_s": 0.0},
+                                          analysis={"t_end_s": 0.01})
+    system = Simulation(sc).system
+    deck = transient_deck(system)
+    lines = deck.splitlines()
+    k = next(i for i, line in enumerate(lines) if line.startswith("Vsrc"))
+    stmt = " ".join([lines[k], *itertools.takewhile(lambda line: line.startswith("+"), lines[k + 1:])])
+    pairs = stmt[stmt.index("PWL(") + 4:stmt.rindex(")")].replace("+", " ").split()  # "(-4e3)" is one token
+    times = [float(x) for x in pairs[::2]]
+    assert times == [0.0, *system.iter_breakpoints(0.01), 0.01]
+    big = Simulation(sc.replace(drive={"frequency_Hz": 1e9}, analysis={"t_end_s": 1.0})).system
+    t0 = time.perf_counter()
+    with pytest.raises(SceneError) as err:
+        transient_deck(big)
+    assert err.value.key == "drive.frequency_Hz" and time.perf_counter() - t0 < 1.0

@@ -47,6 +47,7 @@ from ..blocks.drive import Waveform
 from ..errors import SceneError, SpiceError
 from ..mechanics import Mechanics
 from ..scene import Scene
+from ..solve import MAX_BREAKPOINTS, breakpoint_count
 from ..system import DeaSystem
 from .expr import Sym, num
 from .netlist import LINE_MAX, Functions, Netlist, wrap
@@ -294,14 +295,20 @@ def subckt_text(system: DeaSystem) -> str:
 
 
 # -- complete decks -------------------------------------------------------------------------------------------
-def _source_spec(scene: Scene, t_end: float) -> str:
+def _source_spec(system: DeaSystem, t_end: float) -> str:
+    scene = system.scene
     w = Waveform(scene.drive)
     d = scene.drive
     if d.waveform == "dc":
         return f"DC {num(w(0.0))}"
     if d.waveform == "sine":
         return f"DC {num(d.bias_V)} SIN({num(d.bias_V)} {num(d.amplitude_V)} {num(d.frequency_Hz)} 0 0 0)"
-    # every other waveform is piecewise linear between its breakpoints
+    # every other waveform is piecewise linear between its breakpoints, each a corner of the PWL source: as
+    # many as a run may restart at (counted before any is listed)
+    n, key, value = breakpoint_count(system, t_end)
+    if n > MAX_BREAKPOINTS:
+        raise SceneError(key, value, f"at most {MAX_BREAKPOINTS} corners of the deck's PWL source before t_end = "
+                                     f"{t_end:g} s; this makes {n}: fewer periods or stairs, or a shorter t_end")
     times = [0.0, *w.breakpoints(t_end), t_end]
     pts = " ".join(f"{num(t)} {num(w(t))}" for t in times)
     return f"DC {num(w(0.0))} PWL({pts})"
@@ -331,7 +338,7 @@ def transient_deck(system: DeaSystem, t_end: float | None = None, settings: Spic
     t_end = t_end or scene.analysis.t_end_s
     n_out = st.output_points or scene.analysis.output_points
     max_step = st.max_step_s or _default_max_step(scene, t_end)
-    return _deck(system, ".tran from rest", _source_spec(scene, t_end), [
+    return _deck(system, ".tran from rest", _source_spec(system, t_end), [
         _options(st), f".tran {num(t_end / (n_out - 1))} {num(t_end)} 0 {num(max_step)} uic"])
 
 
