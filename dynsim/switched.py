@@ -27,8 +27,8 @@ from .circuit.controllers import ControllerRuntime
 from .circuit.standalone import Scales, implied_controllers
 from .circuit.mna import FixedCapacitor
 from .errors import SolverError
-from .solve import (IDA_FLAGS, Event, Solution, Tolerances, _EVENT_TEXT, _failure, _ida, _IdaFailure,
-                    _jacfn_factory, _Rows)
+from .solve import (DEFAULT_MEMORY_LIMIT_BYTES, IDA_FLAGS, Event, Solution, Tolerances, _EVENT_TEXT, _failure, _ida,
+                    _IdaFailure, _jacfn_factory, _refuse_oversized, _Rows)
 from .system import DeaSystem
 
 
@@ -84,6 +84,10 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
     ``transitions`` and ``switch_log`` (``{switch: [(time_s, on), ...]}``)."""
     if storage != "dense":
         raise ValueError("switched systems (a drive circuit, breakdown channels) are solved with dense storage")
+    # before anything is allocated (the switching rows are not known in advance: the estimate is a floor)
+    _refuse_oversized(system, t_end, storage, max_outputs, output_times,
+                      DEFAULT_MEMORY_LIMIT_BYTES if memory_limit_bytes is None else memory_limit_bytes,
+                      why_not_compiled=lambda: "a drive circuit or soft breakdown switches: it runs on dynsim.switched")
     asm = system.circuit
     rt = None
     if asm is not None:

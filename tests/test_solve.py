@@ -371,3 +371,13 @@ def test_ledger_closes_at_the_states_accuracy_on_a_low_resistance_sine(rtol):
     assert ledger["relative_residual"] < (10 * rtol if rtol > 1e-8 else 1e-5), ledger
     # Newton healthy: the ledger's rows in the Newton matrix keep IDA from a Jacobian every few steps
     assert r.stats["jacobian_evaluations"] < 0.1 * r.stats["step_attempts"], r.stats
+
+
+def test_switched_runs_are_refused_before_solving_when_too_big():
+    """Drive circuits and breakdown run on dynsim.switched: the memory estimate refuses there too, before any
+    allocation, naming the key (a dense Newton matrix of 2000 segments and 10**5 rows of 6012 states)."""
+    sc = builtin.load("vhb_sine").replace(breakdown={"enabled": True}, analysis={
+        "segments": 2000, "output_points": 100000, "t_end_s": 1e-3, "memory_limit_bytes": 1e8})
+    with pytest.raises(SceneError) as err:
+        Simulation(sc).run()
+    assert err.value.key == "analysis.output_points" and "GiB" in str(err.value)
