@@ -747,7 +747,9 @@ def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: 
             break
     keep = is_row[:k].copy()
     keep[-1] = True  # the end, or a stop event's state
-    T, Y, YP = T[:k][keep], Y[:k][keep], YP[:k][keep]
+    T, Y, YP = T[:k], Y[:k], YP[:k]  # views: at N = 4096 and 2001 rows each is 66 MB
+    if not keep.all():
+        T, Y, YP = T[keep], Y[keep], YP[keep]
     recorded = [(t_ev, y_ev, yp_ev) for t_ev, y_ev, yp_ev, fired in roots
                 if any([log._report(r, t_ev, y_ev) for r in fired])]
     if len(tspan) == 2:  # solve._interval_batch's two-point span: the event rows, then the end
