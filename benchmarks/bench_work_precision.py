@@ -5,7 +5,7 @@ one curve per method, each curve a tolerance grid, against a self-converged refe
     PYTHONPATH=. .venv/bin/python benchmarks/bench_work_precision.py --quick --out-dir /tmp/wp   # < 2 min
 
 Methods, all on the same equations (see the runners below): dynsim's compiled path
-(:func:`dynsim.ida_direct.integrate_direct`), dynsim's scikit-sundae path (``Simulation.run``),
+(``Simulation.run(solver="compiled")``, the default), dynsim's scikit-sundae path (``solver="scikit"``),
 ``scipy.integrate.solve_ivp`` BDF, Radau and LSODA on ``DeaSystem.rhs`` with its analytic Jacobian, and
 ngspice on the exported deck (``.options pivrel=1e-12``, the tuned deck of item 4), sweeping its maximum step
 and reltol; plus ngspice on the same deck with the line's two laws on shared nodes (:func:`shared_law_deck`,
@@ -36,7 +36,6 @@ sys.path.insert(0, str(Path(__file__).parent.parent))  # this tree's dynsim, not
 from reference import reference_scene  # noqa: E402
 
 from dynsim import builtin  # noqa: E402
-from dynsim.ida_direct import integrate_direct  # noqa: E402
 from dynsim.result import TransientResult  # noqa: E402
 from dynsim.scene import Scene  # noqa: E402
 from dynsim.simulation import Simulation  # noqa: E402
@@ -50,10 +49,12 @@ SETTLE = 0.2  # the current error is taken after this fraction of the run (the s
 EVENTS_OFF = {"pull_in": "off", "gent_lock": "off", "percolation_loss": "off"}
 
 
-def scene_of(name: str, N: int, rtol: float = 1e-6, t_end: float | None = None) -> Scene:
+def scene_of(name: str, N: int, rtol: float = 1e-6, t_end: float | None = None,
+             ledger: bool | None = None) -> Scene:
     """The benchmark scenes: 'reference' (benchmarks/reference.py, issue 3's scene: 200 Hz for 50 ms) and the
     builtin 'vhb_sine' (50 Hz for 0.2 s), both with N segments, uniform 2001 outputs and no events (neither
-    scipy nor ngspice watches any, so every method does the same work)."""
+    scipy nor ngspice watches any, so every method does the same work); ``ledger`` overrides the scene's
+    (reference: off, vhb_sine: on)."""
     if name == "reference":
         sc = reference_scene(N, rtol)
     else:
@@ -61,6 +62,8 @@ def scene_of(name: str, N: int, rtol: float = 1e-6, t_end: float | None = None) 
     a = {"segments": N, "rtol": rtol, "output_points": GRID, "output_grid": "uniform"}
     if t_end is not None:
         a["t_end_s"] = t_end
+    if ledger is not None:
+        a["ledger"] = ledger
     return sc.replace(analysis=a)
 
 
@@ -71,9 +74,13 @@ class Case:
     scene: str
     N: int
     t_end: float | None = None
+    ledger: bool | None = None
+
+    def scene_at(self, rtol: float) -> Scene:
+        return scene_of(self.scene, self.N, rtol, self.t_end, self.ledger)
 
     def __post_init__(self):
-        self.sim = Simulation(scene_of(self.scene, self.N, 1e-6, self.t_end))
+        self.sim = Simulation(self.scene_at(1e-6))
         self.t_end_s = self.sim.scene.analysis.t_end_s
         self.grid = np.linspace(0.0, self.t_end_s, GRID)
         self.default_max_step = _default_max_step(self.sim.scene, self.t_end_s)
@@ -83,25 +90,22 @@ class Case:
         return TransientResult(self.sim.system, fake, self.sim.plan)._evaluate(t, Y, fake.lam_max, NAMES, YP)
 
     # -- the runners: each returns a zero-argument callable giving (t, {name: values}, stats) ------------
-    def dynsim_direct(self, rtol: float, output_times=None):
-        sim = Simulation(scene_of(self.scene, self.N, rtol, self.t_end))
-        s, p, a = sim.system, sim.plan, sim.scene.analysis
-        outs = self.grid if output_times is None else output_times
-        kw = dict(storage=p.storage, max_order=a.max_order, max_step=a.max_step_s, first_step=p.first_step,
-                  output_times=outs, event_policy=p.events, pull_in_stretch=p.pull_in_stretch)
+    def dynsim(self, rtol: float, solver: str, output_times=None, fresh: bool = False):
+        """``Simulation.run(solver=...)`` on the scene's uniform grid (or ``output_times``), reading the stretch
+        and the current; ``fresh``: a new ``Simulation(scene)`` inside every call (what a one-off run pays)."""
+        scene = self.scene_at(rtol)
+        sim = Simulation(scene)
 
         def run():
-            t, Y, YP, st = integrate_direct(s, a.t_end_s, sim.tolerances, **kw)
-            return t, self.outputs(t, Y, YP), st
-        return run
-
-    def dynsim_sundae(self, rtol: float):
-        sim = Simulation(scene_of(self.scene, self.N, rtol, self.t_end))
-
-        def run():
-            res = sim.run()
+            res = (Simulation(scene) if fresh else sim).run(output_times=output_times, solver=solver)
             return res.t, {n: res[n] for n in NAMES}, res.stats
         return run
+
+    def dynsim_direct(self, rtol: float, output_times=None):
+        return self.dynsim(rtol, "compiled", output_times)
+
+    def dynsim_sundae(self, rtol: float):
+        return self.dynsim(rtol, "scikit")
 
     def scipy(self, method: str, rtol: float):
         s = self.sim.system
@@ -446,10 +450,10 @@ def section(cmd: str, cases: list, scale: list, scale_settings: dict, out_dir: P
     L = ["## Work-precision: dynsim against scipy and ngspice (issue 12 items 3, 4)", "",
          f"Command: `{cmd}`", "",
          "Form (SciML): a self-converged reference, a tolerance grid per method, error against wall time on "
-         "log-log axes. Methods on the same equations: dynsim's compiled path (`dynsim.ida_direct`), its "
-         "scikit-sundae path (`Simulation.run`), `solve_ivp` BDF / Radau / LSODA on `DeaSystem.rhs` with the "
-         "analytic Jacobian, ngspice on the exported deck (`.options pivrel=1e-12`) over a grid of maximum "
-         "step and reltol, and ngspice on that deck with the line resistance and segment capacitance on two "
+         "log-log axes. Methods on the same equations: dynsim's compiled path (`Simulation.run`'s default), "
+         "its scikit-sundae path (`Simulation.run(solver=\"scikit\")`), `solve_ivp` BDF / Radau / LSODA on "
+         "`DeaSystem.rhs` with the analytic Jacobian, ngspice on the exported deck (`.options pivrel=1e-12`) "
+         "over a grid of maximum step and reltol, and ngspice on that deck with the line resistance and segment capacitance on two "
          "shared nodes (`shared_law_deck`, a proposed export change). Each timed call includes reading the "
          "stretch and the current. Errors: max over the samples, stretch relative to its swing, current (after "
          "20 % of the run) relative to its AC amplitude, against dynsim's compiled path at rtol 1e-11; ngspice's "

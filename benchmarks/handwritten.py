@@ -208,27 +208,25 @@ def jacobian(t, y, yp, cj, J, p, band):
     J[1, 0] = -d_stress
 
 
-def current(act: Actuator, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Terminal current [A] into the first segment at the rows ``(t, Y)``."""
-    p = act.params()
-    lam, u1 = Y[:, 0], Y[:, 2 + act.K]
-    R = 2.0 * act.R_sq * np.ones_like(lam)
-    if act.percolation:
-        R = R * ((act.D - 1.0) / (act.D * act.lam0**2 / lam**2 - 1.0)) ** act.t_exp
-    vs = act.bias + act.amp * np.sin(p[P_OMEGA] * t)
-    return (vs - (act.lam0 / lam) ** 4 * u1) / (act.R_s + 0.5 * R / act.N)
+def current(act: Actuator, Yp: np.ndarray) -> np.ndarray:
+    """Terminal current [A]: the rate of change of the film's charge, ``C0 sum_j du_j/dt``, from IDA's
+    derivative rows ``Yp`` (more accurate than the feed drop over its resistance, a small difference of two
+    large voltages)."""
+    return act.C0 * Yp[:, 2 + act.K:].sum(axis=1)
 
 
-def solver(act: Actuator, rtol: float, linsolver: str = "dense"):
-    """A scikit-sundae IDA for ``act`` at ``rtol`` (atol ``rtol`` times each state's scale: the stretch, its
-    rate at the drive frequency, the drive's peak voltage)."""
+def solver(act: Actuator, rtol: float, linsolver: str = "dense", stretch_scale: float = 1.0):
+    """A scikit-sundae IDA for ``act`` at ``rtol``. atol: ``rtol`` times each state's scale: the stretch's
+    ``stretch_scale`` (default 1: the stretch itself is of order 1; smaller where its swing is small), its rate
+    at the drive frequency, the viscous stretches, the drive's peak voltage."""
     from sksundae.ida import IDA
 
     p = act.params()
     K = act.K
     band = K + 2 if linsolver == "band" else -1
     scale = np.empty(act.n)
-    scale[0], scale[1], scale[2:2 + K] = act.lam0, act.lam0 * 2 * np.pi * act.f, act.lam0
+    scale[0], scale[1] = stretch_scale, stretch_scale * 2 * np.pi * act.f
+    scale[2:2 + K] = stretch_scale
     scale[2 + K:] = abs(act.bias) + abs(act.amp)
 
     def resfn(t, y, yp, res):
@@ -243,10 +241,10 @@ def solver(act: Actuator, rtol: float, linsolver: str = "dense"):
     return IDA(resfn, **opts)
 
 
-def run(act: Actuator, rtol: float, times: np.ndarray, linsolver: str = "dense"):
+def run(act: Actuator, rtol: float, times: np.ndarray, linsolver: str = "dense", stretch_scale: float = 1.0):
     """(t, stretch, current [A], stats) at ``times``."""
     y0, yp0 = act.start()
-    sol = solver(act, rtol, linsolver).solve(times, y0, yp0)
+    sol = solver(act, rtol, linsolver, stretch_scale).solve(times, y0, yp0)
     if not sol.success:
         raise RuntimeError(f"hand-written model at rtol {rtol:g}: {sol.message}")
-    return sol.t, sol.y[:, 0], current(act, sol.t, sol.y), {"residuals": int(sol.nfev), "jacobians": int(sol.njev)}
+    return sol.t, sol.y[:, 0], current(act, sol.yp), {"residuals": int(sol.nfev), "jacobians": int(sol.njev)}
