@@ -21,14 +21,16 @@ Methods (each timed call includes reading the stretch and the current on 2001 un
   tolerance policy the grid finds (its Pareto front), as a user who tuned it would.
 Both dynsim and the hand-written model run with the ledger off (the hand-written model has none; the
 builtin vhb_sine has it on by default, ``dynsim, ledger on`` shows its cost) and no events.
-Times: medians of interleaved rounds after a warm-up round; ratios at equal error by log-log interpolation on
-each method's Pareto front (bench_work_precision.time_at).
+Times: the minimum (``--stat median``: the median) over interleaved rounds after a warm-up round (the minimum
+is the steadier statistic on a shared machine whose load comes and goes); ratios at equal error by log-log
+interpolation on each method's Pareto front (bench_work_precision.time_at).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -37,7 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parent.parent))
 import handwritten as H  # noqa: E402
-from bench_work_precision import TARGETS, Case, Reference, errors, front, ratio, ratio_text  # noqa: E402
+from bench_work_precision import TARGETS, Case, Reference, errors, front, ratio, ratio_text, time_at  # noqa: E402
 from common import interleaved  # noqa: E402
 
 DYNSIM_RTOL = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
@@ -78,7 +80,7 @@ def configs(case: Case, ledger_case: Case | None) -> list[tuple[str, str, object
     return out
 
 
-def measure(name: str, N: int, repeats: int) -> dict:
+def measure(name: str, N: int, repeats: int, stat=min) -> dict:
     case = Case(name, N, ledger=False)
     ledger_case = Case(name, N, ledger=True) if name == "vhb_sine" else None
     ref = Reference(case)
@@ -86,7 +88,7 @@ def measure(name: str, N: int, repeats: int) -> dict:
     t, out, _ = hand(case, 1e-10, "dense")()
     check = errors(t, out, ref)
     cfg = configs(case, ledger_case)
-    res = interleaved([(m, run) for m, _, run in cfg], repeats, budget_s=30.0)
+    res = interleaved([(m, run) for m, _, run in cfg], repeats, budget_s=30.0, stat=stat)
     rows = []
     for (m, setting, _), r in zip(cfg, res):
         wall, (t, out, st) = r
@@ -103,7 +105,28 @@ def measure(name: str, N: int, repeats: int) -> dict:
         rat.append({"error": what, "target": TARGETS[what], "base": "dynsim, Simulation reused",
                     "against": "dynsim scikit-sundae", **r})
     return {"scene": name, "N": N, "n": case.sim.system.n, "storage": case.sim.plan.storage,
-            "check": check, "rows": [list(r) for r in rows], "ratios": rat}
+            "check": check, "rows": [list(r) for r in rows], "ratios": rat, "work": work_ratios(rows)}
+
+
+def work_ratios(rows) -> list[dict]:
+    """The ratio at equal error as (residual evaluations at the target, interpolated on the front of error
+    against residuals: deterministic) x (time per residual evaluation, the median over the method's runs):
+    an estimate that the machine's load moves only through the per-evaluation cost."""
+    out = []
+    for what, col in (("stretch", 3), ("current", 4)):
+        est = {}
+        for m in {r[0] for r in rows}:
+            work = [(r[0], r[1], r[6], r[3], r[4]) for r in rows if r[0] == m and r[6]]
+            n_res, kind = time_at(work, m, col, TARGETS[what])
+            unit = statistics.median(r[2] / r[6] for r in rows if r[0] == m and r[6])
+            est[m] = (n_res, kind, unit)
+        peer = min(PEERS, key=lambda m: est[m][0] * est[m][2])
+        for base in BASES:
+            (nb, kb, ub), (npr, kp, up) = est[base], est[peer]
+            out.append({"error": what, "target": TARGETS[what], "base": base, "peer": peer,
+                        "base_residuals": nb, "peer_residuals": npr, "base_us": 1e6 * ub, "peer_us": 1e6 * up,
+                        "ratio": npr * up / (nb * ub), "bound": "lower" if kb == "<=" or kp == ">=" else "exact"})
+    return out
 
 
 def table(c: dict) -> str:
@@ -115,6 +138,14 @@ def table(c: dict) -> str:
     for r in c["ratios"]:
         L.append(f"| {r['error']} | {r['target']:.0e} | {r['base']} | {r['against']} | {r['base_s']:.4f} | "
                  f"{r['peer_s']:.4f} | {r['peer']} | {ratio_text(r)} |")
+    L += ["", "The same ratio from the work at equal error (residual evaluations, interpolated on the front of "
+          "error against residuals) times each method's median time per residual evaluation:", "",
+          "| error | base | peer | base residuals | peer residuals | base us / residual | peer us / residual | "
+          "ratio |", "|---|---|---|---|---|---|---|---|"]
+    for r in c.get("work", []):
+        L.append(f"| {r['error']} | {r['base']} | {r['peer']} | {r['base_residuals']:.0f} | {r['peer_residuals']:.0f} "
+                 f"| {r['base_us']:.1f} | {r['peer_us']:.1f} | {'>= ' if r['bound'] == 'lower' else ''}"
+                 f"{r['ratio']:.1f}x |")
     L += ["", "<details><summary>every run</summary>", "",
           "| method | setting | time [s] | stretch error | current error | steps (dynsim: attempts) | residuals | "
           "Jacobians |", "|---|---|---|---|---|---|---|---|"]
@@ -148,21 +179,30 @@ def plot(cases: list[dict], path: Path) -> None:
             ax.set_ylabel(f"{what} error")
             ax.set_title(f"{c['scene']}, N = {c['N']}", fontsize=9, loc="left")
             ax.grid(True, which="both", alpha=0.3)
-            if k == 0 and j == 1:
-                ax.legend(fontsize=7)
+            if j == 1:
+                ax.legend(fontsize=6)
     fig.savefig(path, dpi=100)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="*", default=["reference:64", "reference:512", "vhb_sine:64", "vhb_sine:512"])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--stat", choices=["min", "median"], default="min")
     ap.add_argument("--out-dir", type=Path, default=Path(__file__).parent)
+    ap.add_argument("--render", action="store_true", help="print the tables and redraw the plot from the json")
     a = ap.parse_args()
+    if a.render:
+        cases = json.loads((a.out_dir / "handwritten_results.json").read_text())
+        for c in cases:
+            c["work"] = work_ratios([tuple(r) for r in c["rows"]])
+            print(table(c))
+        plot(cases, a.out_dir / "handwritten_wp.png")
+        return
     cases = []
     for spec in a.cases:
         name, N = spec.split(":")
-        c = measure(name, int(N), a.repeats)
+        c = measure(name, int(N), a.repeats, min if a.stat == "min" else statistics.median)
         cases.append(c)
         print(table(c), flush=True)
         (a.out_dir / "handwritten_results.json").write_text(json.dumps(cases, indent=1, default=float))

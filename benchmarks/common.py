@@ -14,8 +14,9 @@ def timed(fn, repeats: int):
     return statistics.median(times), out
 
 
-def interleaved(configs: list, repeats: int, budget_s: float = float("inf")) -> list:
-    """Median wall time [s] and result of each ``(group, run)`` in ``configs``.
+def interleaved(configs: list, repeats: int, budget_s: float = float("inf"), stat=statistics.median) -> list:
+    """Median (or ``stat``: ``min`` is steadier on a loaded machine) wall time [s] and result of each
+    ``(group, run)`` in ``configs``.
 
     A warm-up round runs each once, in order: a group (a solver, its runs ordered by tightening rtol) is
     not tightened past a run that took longer than ``budget_s`` (the rest give None), and runs longer than
@@ -39,5 +40,5 @@ def interleaved(configs: list, repeats: int, budget_s: float = float("inf")) -> 
             t0 = time.perf_counter()
             configs[k][1]()
             times[k].append(time.perf_counter() - t0)
-    return [None if f is None else (statistics.median(times[k]) if times.get(k) else f[0], f[1])
+    return [None if f is None else (stat(times[k]) if times.get(k) else f[0], f[1])
             for k, f in enumerate(first)]

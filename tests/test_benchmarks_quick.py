@@ -59,3 +59,22 @@ def test_plots_and_the_results_section_are_written(quick):
     text = (out / "RESULTS.md").read_text()
     assert "## Work-precision" in text and "bench_work_precision.py --quick" in text
     assert {r["method"] for r in res["scaling"]} >= {"dynsim compiled", "dynsim scikit-sundae"}
+
+
+@pytest.mark.parametrize("band", [None, 3])
+def test_ida_floor_driver_integrates_its_trivial_system(band):
+    """benchmarks/ida_floor.py, the floor dynsim's cost per step is measured against (issue 12), drives the
+    bundled IDA for real: every state reaches the closed-form solution of y' = -a (y - sin w t) from rest
+    (the coupling cancels between equal states), with dense and band Newton matrices, in a step count that
+    resolves the drive. A sign slip in its Newton matrix or a residual that IDA never evaluated would not."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import ida_floor
+
+    f, t_end = 200.0, 0.0123
+    a = 20.0 * 2 * math.pi * f
+    r = ida_floor.solve(67, band, t_end, f=f, rtol=1e-8, atol=1e-10)
+    assert r["t_end"] == pytest.approx(t_end, abs=1e-12)
+    y = ida_floor.exact(t_end, a, 2 * math.pi * f)
+    assert abs(y) > 0.1
+    assert max(abs(v - y) for v in r["y_end"]) < 1e-6
+    assert r["steps"] > 100 and r["residuals"] >= r["steps"]
