@@ -49,10 +49,11 @@ def main() -> None:
                     best[c] = min(best.get(c, w), w)
         for c in cfg:
             t, o, st = out[c]
-            e = errors(t, o, ref) if ref is not None else (float("nan"), float("nan"))
+            e = errors(t, o, ref) if ref is not None else None
             tag = f"{c[1]} (dynsim's)" if c[1] == default else str(c[1])
             print(f"| {name} | {N} | {c[0]:.0e} | {tag} | {best[c]:.4f} | {st['steps']} | "
-                  f"{st['residual_evaluations']} | {st['jacobian_evaluations']} | {e[0]:.2e} | {e[1]:.2e} |",
+                  f"{st['residual_evaluations']} | {st['jacobian_evaluations']} | "
+                  f"{'- | -' if e is None else f'{e[0]:.2e} | {e[1]:.2e}'} |",
                   flush=True)
 
 
