@@ -34,12 +34,11 @@ import statistics
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parent.parent))
 import handwritten as H  # noqa: E402
-from bench_work_precision import TARGETS, Case, Reference, errors, front, ratio, ratio_text, time_at  # noqa: E402
+from bench_work_precision import (TARGETS, Case, Reference, errors, front, ratio, ratio_text,  # noqa: E402
+                                  time_at)
 from common import interleaved  # noqa: E402
 
 DYNSIM_RTOL = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]

@@ -1,7 +1,8 @@
 """A hand-written model of the benchmark actuators on scikit-sundae: the thing a capable user writes in a day
-instead of using dynsim (issue 12, targets). Written from MODEL.md alone (sections 2-6; docs/model.md A, C, G
-for dynsim's conventions of the line's first half link, the percolation law's reference state and the
-prestretch load); it imports nothing from dynsim.
+instead of using dynsim (issue 12, targets). Written from MODEL.md (sections 2-6) and dynsim's documented
+conventions (docs/model.md A, C, G: the line's first half link, the percolation law's reference state, the
+prestretch load; the VHB preset's Gent lock from its note); it imports nothing from dynsim. The terminal current
+is the rate of the film's charge from IDA's derivative rows (:func:`current`).
 
 The film: equibiaxial, one layer, square (``L0 = W0``), a Gent equilibrium spring, ``K`` neo-Hookean Maxwell
 branches, inertia ``rho L0**2 / 12``, a dead load that holds the prestretch ``lam0`` at rest. The electrode: an

@@ -81,7 +81,10 @@ def solve(n: int, band: int | None, t_end: float, f: float = 200.0, rtol: float 
     t0 = time.perf_counter()
     lib.SUNContext_Create(D.SUN_COMM_NULL, byref(ctx))
     yy, yp, av = (lib.N_VNew_Serial(n, ctx) for _ in range(3))
-    view = lambda v: np.ctypeslib.as_array(ctypes.cast(lib.N_VGetArrayPointer(v), ctypes.POINTER(c_double)), (n,))  # noqa: E731
+
+    def view(v):
+        return np.ctypeslib.as_array(ctypes.cast(lib.N_VGetArrayPointer(v), ctypes.POINTER(c_double)), (n,))
+
     view(yy)[:] = 0.0
     view(yp)[:] = a * np.sin(0.0)  # consistent: F = y' + a (y - sin 0) = 0
     view(av)[:] = atol
