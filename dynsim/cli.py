@@ -125,7 +125,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--auto", action="store_true", help="the plan's own choices (analysis.fidelity = 'auto')")
     pl.add_argument("--json", action="store_true", help="print the decisions as JSON")
     pl.add_argument("--compare", action="store_true",
-                    help="also run the scene at its own fidelity and at the plan's; print times and measured errors")
+                    help="also run the scene at its own fidelity and at the plan's (interleaved repeats) and against a "
+                         "tight full-fidelity reference; print times, measured and stated errors")
     sub.add_parser("scenes", help="list the built-in example scenes",
                    description="List the built-in example scenes with their descriptions and file paths.")
     k = sub.add_parser("keys", help="list every scene key with its default, valid range and meaning",
@@ -251,9 +252,13 @@ def _cmd_plan(args) -> int:
         print(f"  warning: {w}")
     if "compare" in out:
         c = out["compare"]
-        print(f"  measured: scene {c['wall_time_scene_s']:.3f} s, plan {c['wall_time_auto_s']:.3f} s "
-              f"({c['speed_up']:.1f}x); stretch error {c['stretch_error']:.2g} of its swing, current error "
-              f"{c['current_error']:.2g} of its peak")
+        print(f"  measured: scene {c['wall_time_scene_s']:.4f} s ({c['steps_scene']} steps), plan "
+              f"{c['wall_time_auto_s']:.4f} s ({c['steps_auto']} steps): {c['speed_up']:.1f}x (medians of "
+              f"{c['repeats']} interleaved runs)")
+        print(f"  errors against the scene at rtol {c['reference_rtol']:g}: stretch (of its swing) scene "
+              f"{c['stretch_error_scene']:.2g}, plan {c['stretch_error_auto']:.2g} (stated {c['stated_stretch_error']:.2g}); "
+              f"current (of its peak) scene {c['current_error_scene']:.2g}, plan {c['current_error_auto']:.2g} "
+              f"(stated {c['stated_current_error']:.2g})")
     return 0
 
 

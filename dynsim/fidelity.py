@@ -103,39 +103,147 @@ def _poles(m: float, c: float, k: float) -> tuple[complex, complex]:
     return p1, p2
 
 
-def _inertia_kernels(t: np.ndarray, m: float, c: float, k: float) -> tuple[np.ndarray, np.ndarray]:
-    """Step and ramp responses of ``G = k/(m s^2 + c s + k) - k/(c s + k)`` (``- 1`` without damping)."""
+def inertia_kernel(m: float, c: float, k: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(poles [1/s], step residues, ramp residues [s]) of ``G(s) = k/(m s^2 + c s + k) - k/(c s + k)``
+    (without damping ``- 1``): the inertial film less the quasi-static one. ``G = O(s^2)`` at ``s = 0``, so
+    its step and ramp responses are pure sums of decaying exponentials, ``sum_j A_j e^{p_j t}`` and
+    ``sum_j B_j e^{p_j t}``: a ramp excites no lasting offset, only the film's ringing and the quasi-static
+    film's creep (the pole ``-k/c``)."""
     p1, p2 = _poles(m, c, k)
     A1, A2 = k / (m * p1 * (p1 - p2)), k / (m * p2 * (p2 - p1))
-    B1, B2 = A1 / p1, A2 / p2
-    e1, e2 = np.exp(p1 * t), np.exp(p2 * t)
-    step, ramp = (A1 * e1 + A2 * e2).real, (B1 * e1 + B2 * e2).real
+    poles, A, B = [p1, p2], [A1, A2], [A1 / p1, A2 / p2]
     if c > 0.0:  # minus the first-order film's responses: step 1 - e^{-t k/c}, ramp t - c/k (1 - e^{-t k/c})
-        d = np.exp(-t * k / c)
-        step, ramp = step + d, ramp - (c / k) * d
-    return step, ramp
+        poles.append(complex(-k / c))
+        A.append(1.0 + 0j)
+        B.append(complex(-c / k))
+    return np.array(poles), np.array(A), np.array(B)
 
 
-def inertia_error(m: float, c: float, k: float, jump: float, rate: float, steady: list[tuple[float, float]],
-                  t_end: float) -> tuple[float, float]:
-    """(error, resonance [Hz]): the largest stretch error of dropping inertia, absolute (the stretch's units).
+def _accumulate(p: complex, t: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``a_i = sum_{l <= i} w_l exp(p (t_i - t_l))`` for sorted ``t`` and a pole ``Re p <= 0``, in chunks
+    short enough that no exponential overflows."""
+    out = np.empty(len(t), complex)
+    rp = -p.real
+    carry, t_carry, i = 0j, t[0], 0
+    while i < len(t):
+        j = int(np.searchsorted(t, t[i] + 300.0 / rp, side="right")) if rp > 0 else len(t)
+        j = max(j, i + 1)
+        tt = t[i:j] - t[i]
+        out[i:j] = np.exp(p * tt) * (np.cumsum(w[i:j] * np.exp(-p * tt)) + carry * np.exp(p * (t[i] - t_carry)))
+        carry, t_carry, i = out[j - 1], t[j - 1], j
+    return out
 
-    ``jump``: x_qs(0+) - x(0), the switch-on jump of the quasi-static stretch; ``rate``: dx_qs/dt at 0+ [1/s];
-    ``steady``: (angular frequency [rad/s], stretch amplitude) of the drive's stretch components. The three
-    parts add (a bound on their sum)."""
-    w0 = math.sqrt(k / m)
-    zeta = c / (2 * math.sqrt(k * m))
-    # the ringing lives for a few decay times, and is resolved by 40 points per period
-    span = min(t_end, max(20 * 2 * math.pi / w0, 5.0 / max(zeta * w0, 1e-300)))
-    t = np.linspace(0.0, span, min(20000, max(400, int(40 * span * w0 / (2 * math.pi)))))
-    step, ramp = _inertia_kernels(t, m, c, k)
-    ring = float(np.max(np.abs(jump * step + rate * ramp)))
-    s = 0.0
+
+# the sub-grid of each interval between corners (fractions of it): linear for a ringing, logarithmic for the
+# fast pole of an overdamped film
+_SUB = np.unique(np.concatenate([np.linspace(0.0, 1.0, 41), np.geomspace(1e-4, 1.0, 25)]))
+# corners evaluated one by one (a longer periodic drive: its first corners; the ringing they excite builds up
+# within the film's decay time, and an undamped film's resonance within a few drive periods)
+MAX_CORNERS = 20000
+
+
+def corner_response(m: float, c: float, k: float, jump: float, t_corner: np.ndarray, rate_jump: np.ndarray,
+                    t_end: float, accel_jump: np.ndarray | None = None,
+                    lag: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times [s], |e| [stretch], |de/dt| [1/s]): samples, after each corner, of the error ``e = x_m - x_0``
+    between the inertial and the quasi-static film driven by a quasi-static stretch ``x_qs`` that is
+    piecewise quadratic in time: a jump ``jump`` at t = 0, and jumps of its rate ``rate_jump`` [1/s] and of
+    its second derivative ``accel_jump`` [1/s^2] at the corners ``t_corner`` [s] (sorted, from 0).
+
+    The linear model's response to such an input is exact: ``e(t) = jump step(t) + sum_i (dr_i ramp(t - t_i)
+    + da_i parabola(t - t_i))`` with the kernels of :func:`inertia_kernel`; the parabola kernel ``G/s^3`` has
+    the residues ``A_j / p_j^2`` and the constant ``-m/k``: the quasi-static lag ``-m x_qs''/k`` while the
+    stretch accelerates (``lag = False`` leaves it to :func:`steady_response`, for a sine). An edge of rise
+    ``T_r`` rings at its spectrum at the resonance: on an undamped film, a linear edge ``dX sinc(w0 T_r/2)``
+    (a step's ``dX`` for ``w0 T_r << 1``, at most ``2 dX / (w0 T_r)`` beyond)."""
+    poles, A, B = inertia_kernel(m, c, k)
+    t_corner = np.asarray(t_corner, float)[:MAX_CORNERS]
+    rate_jump = np.asarray(rate_jump, float)[:MAX_CORNERS]
+    accel_jump = np.zeros(len(t_corner)) if accel_jump is None else np.asarray(accel_jump, float)[:MAX_CORNERS]
+    if len(t_corner) == 0 or t_corner[0] > 0.0:
+        t_corner, rate_jump, accel_jump = (np.concatenate([[0.0], x]) for x in (t_corner, rate_jump, accel_jump))
+    held = -(m / k) * np.cumsum(accel_jump) if lag else np.zeros(len(t_corner))  # the lag in each interval
+    # every pole's amplitude just after each corner
+    a = np.empty((len(t_corner), len(poles)), complex)
+    for j, p in enumerate(poles):
+        w = rate_jump * B[j] + accel_jump * A[j] / p**2
+        w[0] += jump * A[j]
+        a[:, j] = _accumulate(p, t_corner, w)
+    ringing = bool(np.any(np.abs(poles.imag) > 0))
+    slowest = float(np.min(-poles.real)) if np.all(poles.real < 0) else 0.0
+    period = 2 * math.pi / max(float(np.max(np.abs(poles.imag))), 1e-300)
+    # A ringing's phase is kept only within a group of corners less than a period apart (the corners of one
+    # edge: their spectrum at the resonance); between groups the phase after many periods is not predicted
+    # (the film's resonance moves with its stretch), so earlier groups add in magnitude, each decaying.
+    carry = np.zeros(a.shape)
+    if ringing and len(t_corner) > 1:
+        new = np.concatenate([[True], np.diff(t_corner) >= period])
+        gid = np.cumsum(new) - 1
+        starts = np.nonzero(new)[0]
+        ends = np.concatenate([starts[1:] - 1, [len(t_corner) - 1]])
+        prev = np.maximum(starts[gid] - 1, 0)  # the last corner of the group before (0: none)
+        has_prev = gid > 0
+        g_prev = np.maximum(gid - 1, 0)
+        for j, p in enumerate(poles):
+            if p.imag == 0.0:
+                continue
+            base = np.where(has_prev, a[prev, j] * np.exp(p * (t_corner - t_corner[prev])), 0.0)
+            coh = a[:, j] - base  # this group's own corners
+            mag = _accumulate(complex(p.real), t_corner[ends], np.abs(coh[ends])).real  # groups in magnitude
+            carry[:, j] = np.where(has_prev, mag[g_prev] * np.exp(p.real * (t_corner - t_corner[ends][g_prev])), 0.0)
+            a[:, j] = coh
+    # Between corners the response decays (undamped: rings at a constant amplitude). Sampled exactly over the
+    # first two periods of a ringing (its phase) or the whole decay of an overdamped film (its poles cancel
+    # at the corner), then by its envelope sum_j |a_j| e^{Re p_j tau} (exact for a ringing pair) to the end
+    # of the interval or five decay times
+    span = 5.0 / slowest if slowest > 0 else math.inf
+    gap = np.diff(np.concatenate([t_corner, [max(t_end, t_corner[-1])]]))
+    near = np.minimum(gap, min(2.0 * period, span) if ringing else span)[:, None] * _SUB[None, :]
+    near_end = near[:, -1]
+    far_end = np.minimum(gap, span)
+    far = near_end[:, None] + np.maximum(far_end - near_end, 0.0)[:, None] * np.linspace(0.0, 1.0, 41)[None, :]
+    beyond = far_end > near_end  # an interval longer than its exact part: the envelope from there on
+    ts, es, des = [], [], []
+    for lo in range(0, len(t_corner), 2000):  # rows in blocks: bounded memory
+        sl = slice(lo, lo + 2000)
+        ex = np.exp(poles[None, None, :] * near[sl, :, None]) * a[sl, None, :]
+        old = np.exp(poles.real[None, None, :] * near[sl, :, None]) * carry[sl, None, :]
+        ts.append((t_corner[sl, None] + near[sl]).ravel())
+        es.append((np.abs(ex.sum(axis=2).real + held[sl, None]) + old.sum(axis=2)).ravel())
+        des.append((np.abs((ex * poles[None, None, :]).sum(axis=2).real)
+                    + (old * np.abs(poles)[None, None, :]).sum(axis=2)).ravel())
+        if ringing and np.any(beyond[sl]):
+            rows = np.nonzero(beyond[sl])[0] + lo
+            env = np.exp(poles.real[None, None, :] * far[rows, :, None]) * (np.abs(a[rows, None, :]) + carry[rows, None, :])
+            ts.append((t_corner[rows, None] + far[rows]).ravel())
+            es.append((env.sum(axis=2) + np.abs(held[rows, None])).ravel())
+            des.append((env * np.abs(poles)[None, None, :]).sum(axis=2).ravel())
+    return np.concatenate(ts), np.concatenate(es), np.concatenate(des)
+
+
+def steady_response(m: float, c: float, k: float, steady: list[tuple[float, float]]) -> tuple[float, float]:
+    """(|e|, |de/dt|) bounds of the periodic error at the drive's harmonics ``steady``: (angular frequency
+    [rad/s], stretch amplitude); ``|G(j w)|`` each, summed."""
+    e = de = 0.0
     for omega, amp in steady:
         jw = 1j * omega
         G = k / (m * jw**2 + c * jw + k) - (k / (c * jw + k) if c > 0 else 1.0)
-        s += abs(G) * amp
-    return ring + s, w0 / (2 * math.pi)
+        e += abs(G) * amp
+        de += abs(G) * amp * omega
+    return e, de
+
+
+def resonance_Hz(m: float, k: float) -> float:
+    """The undamped film's resonance [Hz], ``sqrt(k/m) / 2 pi``."""
+    return math.sqrt(k / m) / (2 * math.pi)
+
+
+def stretch_current_error(e: float, de: float, dC_dlam: float, V_max: float, dV_max: float,
+                          I_peak: float) -> float:
+    """The terminal current's error (relative to its peak ``I_peak`` [A]) that a stretch error of at most
+    ``e`` changing at ``de`` [1/s] causes: the charge is ``C(lam) v``, its rate ``C v' + C'(lam) lam' v``
+    (MODEL.md section 6), so ``|di| <= |C'| (|v'| e + |v| de)``."""
+    return abs(dC_dlam) * (dV_max * e + V_max * de) / max(I_peak, 1e-300)
 
 
 # -- viscous branches ---------------------------------------------------------------------------------------

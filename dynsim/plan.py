@@ -43,6 +43,7 @@ class Decision:
     error: float | None = None
     error_of: str = ""
     meets: str = ""
+    current_error: float | None = None  # a mechanical decision's current error, relative to the current's peak
 
 
 @dataclass
@@ -165,6 +166,23 @@ def _fidelity_keys(scene: Scene) -> tuple[str, float]:
     return mode, float(target)
 
 
+# points of the plan's relaxed curve: the estimates interpolate it (stretch to ~1e-5 at this density) and the
+# instability is refined on it by root finding, so the plan need not pay for a plotted curve's 2000 points
+PLAN_CURVE_POINTS = 400
+
+
+def _quasistatic_view(scene: Scene) -> Scene:
+    """``scene`` as a quasi-static analysis of the whole curve, without a copy or a re-validation (the plan
+    runs at every Simulation: ``Scene.replace`` deep-copies and checks every key)."""
+    import copy
+    import dataclasses
+
+    view = copy.copy(scene)  # shallow: the sections are shared, only the analysis is new
+    view.analysis = dataclasses.replace(scene.analysis, kind="quasistatic", voltage_max_V=None,
+                                        points=PLAN_CURVE_POINTS)
+    return view
+
+
 def _drive_band(scene: Scene, tau_feed: float) -> tuple[float, str, list[float]]:
     """(omega_hi [rad/s], why, the stretch's angular frequencies): the drive's highest significant frequency
     for the line, and the frequencies at which the stretch (which follows v^2) is driven."""
@@ -185,11 +203,100 @@ def _drive_band(scene: Scene, tau_feed: float) -> tuple[float, str, list[float]]
     return 100.0 / t_end, "a user function: assumed 100 / t_end", []
 
 
+# waveforms whose voltage is piecewise linear in time between their breakpoints
+_PIECEWISE_LINEAR = ("step", "ramp", "square", "staircase", "pwl")
+
+
+def _qs_input(scene: Scene, waveform, qs, mech, tau_feed: float) -> dict:
+    """The quasi-static stretch history ``x_qs(t) = x_eq(v_s(t))`` the inertia estimate drives the linear film
+    with (:func:`dynsim.fidelity.corner_response`), and the current scales its error is measured against.
+
+    Piecewise-linear drives (edges, pwl): ``x_qs`` at every corner, linear in between (the secant: the
+    edge's stretch change over its rise), so the rate jumps at the corners carry the edge's whole spectrum.
+    Smooth drives (sine, function, dc): one corner at t = 0 (the rate ``dx_eq/dv v_s'(0)`` the start lacks),
+    the sine's harmonics (``steady``), a user function's sampled second and third derivatives of ``x_qs``.
+    The current: ``I_peak`` the quasi-static charge's largest rate ``d(C(x_qs) v_s)/dt``, an edge's limited
+    by the feed's charging time."""
+    d, t_end = scene.drive, scene.analysis.t_end_s
+    w = d.waveform
+    V_max = max(waveform.peak_abs_V(t_end), 1e-30)
+    lam_pk = float(_qs_stretch(qs, V_max))
+    h = 1e-6 * lam_pk
+    dC = float(mech.capacitance(lam_pk + h) - mech.capacitance(lam_pk - h)) / (2 * h)
+
+    def x_eq(V):
+        return _qs_stretch(qs, np.asarray(V, float))
+
+    def charge(V):
+        return mech.capacitance(x_eq(V)) * np.asarray(V, float)
+
+    out = {"x0": float(x_eq(waveform(0.0))), "steady": [], "curvature": 0.0, "jerk": 0.0, "V_max": V_max,
+           "dC_dlam": dC}
+    if w in _PIECEWISE_LINEAR:
+        # on each piece v is linear (slope s): x_qs' = x_eq'(v) s, x_qs'' = x_eq''(v) s^2, taken constant on the
+        # piece (the rates at its ends exact): x_qs piecewise quadratic, its rate and curvature jump at corners
+        tb = np.array([0.0] + waveform.breakpoints(t_end)[:fid.MAX_CORNERS] + [t_end])
+        Vb = np.array([waveform(t) for t in tb])
+        dt = np.diff(tb)
+        slopes = np.diff(Vb) / dt
+        r_start, r_end = _qs_slope(qs, Vb[:-1]) * slopes, _qs_slope(qs, Vb[1:]) * slopes
+        acc = (r_end - r_start) / dt
+        out.update(V_of=lambda t: np.interp(t, tb, Vb),
+                   dV_of=lambda t: np.abs(slopes[np.clip(np.searchsorted(tb, t, side="right") - 1, 0, len(dt) - 1)]),
+                   corners=tb[:-1], rate_jumps=r_start - np.concatenate([[0.0], r_end[:-1]]),
+                   accel_jumps=np.diff(np.concatenate([[0.0], acc])), lag=True,
+                   dV_max=float(np.max(np.abs(slopes))),
+                   I_peak=float(np.max(np.abs(np.diff(charge(Vb))) / np.maximum(dt, tau_feed))),
+                   why=f"{len(tb) - 1} linear pieces (edges of {d.rise_s:g} s)" if w != "pwl" else
+                   f"{len(tb) - 1} pwl pieces")
+        return out
+    # smooth: the rate at t = 0 from the equilibrium curve's slope (central, symmetric in |v|: 0 at v = 0)
+    V0, dV0 = waveform(0.0), waveform.rate(0.0)
+    dV = 1e-4 * V_max
+    slope = float(_qs_slope(qs, V0))
+    dV2 = 1e-2 * V_max  # the curvature across curve points
+    curv = float(_qs_slope(qs, V0 + dV2) - _qs_slope(qs, V0 - dV2)) / (2 * dV2)
+    h = 1e-4 * max(t_end, 1e-300)
+    ddV0 = (waveform.rate(h) - dV0) / h if w == "function" else 0.0  # a sine's v'' vanishes at t = 0
+    out.update(corners=np.array([0.0]), rate_jumps=np.array([slope * dV0]), lag=False,
+               accel_jumps=np.array([curv * dV0**2 + slope * ddV0]))
+    if w == "sine":
+        om = 2 * math.pi * d.frequency_Hz
+        T = 2 * math.pi / om
+        ts = np.linspace(0.0, T, 513)[:-1]
+        Vs = d.bias_V + d.amplitude_V * np.sin(om * ts)  # Waveform's sine, vectorised
+        spec = np.abs(np.fft.rfft(x_eq(Vs))) * 2 / len(ts)
+        q = charge(Vs)
+        I = (np.roll(q, -1) - np.roll(q, 1)) / (2 * T / len(ts))  # periodic central difference
+        out.update(V_of=lambda t: d.bias_V + d.amplitude_V * np.sin(om * t),
+                   dV_of=lambda t: np.abs(d.amplitude_V * om * np.cos(om * t)),
+                   steady=[(k * om, float(spec[k])) for k in range(1, 7)], dV_max=abs(d.amplitude_V) * om,
+                   I_peak=float(np.max(np.abs(I))), why="the sine's harmonics and its start")
+    elif w == "function":
+        ts = np.linspace(0.0, t_end, 4097)
+        Vs = np.array([waveform(t) for t in ts])
+        d1 = np.gradient(x_eq(Vs), ts)
+        d2 = np.gradient(d1, ts)
+        dVs = np.abs(np.gradient(Vs, ts))
+        out.update(V_of=lambda t: np.interp(t, ts, Vs), dV_of=lambda t: np.interp(t, ts, dVs),
+                   curvature=float(np.max(np.abs(d2))), jerk=float(np.max(np.abs(np.gradient(d2, ts)))),
+                   dV_max=float(np.max(np.abs(np.gradient(Vs, ts)))),
+                   I_peak=float(np.max(np.abs(np.gradient(charge(Vs), ts)))), why="the function's curvature")
+    else:  # dc: the charging alone
+        out.update(V_of=lambda t: np.full(np.shape(t), V0), dV_of=lambda t: np.zeros(np.shape(t)),
+                   dV_max=V_max / max(tau_feed, 1e-300), I_peak=float(charge(V_max)) / max(tau_feed, 1e-300),
+                   why="the switch-on")
+    return out
+
+
 def _qs_stretch(qs, V):
-    """Relaxed equilibrium stretch at |V| on the stable branch (vectorised)."""
+    """Relaxed equilibrium stretch at |V| on the stable branch (vectorised), interpolated in ``V**2``: the
+    stretch is a smooth function of the Maxwell stress ``e(lam) V**2`` (MODEL.md section 4), so its slope
+    vanishes at ``V = 0`` as it should (linear in ``V`` the first curve point, hundreds of volts up, would
+    give the start a rate it does not have)."""
     stable_end = np.argmax(~qs.stable) if not qs.stable.all() else len(qs.stretch)
     n = max(stable_end, 2)
-    return np.interp(np.abs(V), qs.voltage_V[:n], qs.stretch[:n])
+    return np.interp(np.square(V), np.square(qs.voltage_V[:n]), qs.stretch[:n])
 
 
 def make_plan(scene: Scene) -> Plan:
@@ -218,7 +325,7 @@ def make_plan(scene: Scene) -> Plan:
     mech = Mechanics.from_scene(scene)
     waveform = Waveform(scene.drive)
 
-    qs = solve_quasistatic(scene.replace(analysis={"kind": "quasistatic", "voltage_max_V": None}))
+    qs = solve_quasistatic(_quasistatic_view(scene))
     pull_in = qs.emi.stretch if qs.emi is not None else None
     lam0 = (scene.load.stretch if scene.load.kind == "clamp" else float(scene.load.stretches[0])) if prescribed \
         else qs.rest_stretch
@@ -296,62 +403,84 @@ def make_plan(scene: Scene) -> Plan:
         x_start = (ini.stretch if ini.kind == "state" and ini.stretch is not None else
                    float(_qs_stretch(qs, ini.voltage_V if ini.voltage_V is not None else waveform(0.0)))
                    if ini.kind == "biased_equilibrium" else lam0)
-        x0p = float(_qs_stretch(qs, waveform(0.0)))
-        h = 1e-6 * max(1.0 / omega_hi, 1e-12)
-        rate = float(_qs_stretch(qs, waveform(h)) - x0p) / h
-        jump = (x0p - x_start) / math.sqrt(1.0 + (w0 * tau_feed) ** 2)  # charging smooths the jump
-        steady = []
-        if stretch_omegas:
-            # the quasi-static stretch's harmonics over one drive period
-            T = 2 * math.pi / stretch_omegas[0]
-            ts = np.linspace(0.0, T, 257)[:-1]
-            xs = _qs_stretch(qs, np.array([waveform(t) for t in ts]))
-            spec = np.abs(np.fft.rfft(xs)) * 2 / len(ts)
-            steady = [(k * stretch_omegas[0], float(spec[k])) for k in range(1, 6)]
-        err_abs, f0 = fid.inertia_error(m, c_dyn, k_dyn, jump * adiabatic, rate * adiabatic, steady, a.t_end_s)
+        rate_start = (ini.stretch_rate_per_s or 0.0) if ini.kind == "state" else 0.0
+        src = _qs_input(scene, waveform, qs, mech, tau_feed)
+        # the stretch follows the film's charge, which lags the source by the feed: its spectrum at the
+        # resonance is the source's times |1/(1 + j w0 tau_feed)|
+        feed = 1.0 / math.sqrt(1.0 + (w0 * tau_feed) ** 2)
+        jump = (src["x0"] - x_start) * feed
+        dr = src["rate_jumps"].copy()
+        dr[0] -= rate_start
+        t_r, e_r, de_r = fid.corner_response(m, c_dyn, k_dyn, jump * adiabatic, src["corners"],
+                                             dr * feed * adiabatic, a.t_end_s, src["accel_jumps"] * feed * adiabatic,
+                                             src["lag"])
+        # the quasi-static lag ~ m x_qs'' / k is largest where the film is softest
+        k_lag = k_dyn - k_eq + k_soft
+        e_st, de_st = fid.steady_response(m, c_dyn, k_lag, src["steady"])
+        e_qs, de_qs = (m / k_lag) * src["curvature"], (m / k_lag) * src["jerk"]  # |G| <= m w^2 / k below w0
+        err_abs = float(np.max(e_r)) + e_st + e_qs
+        f0 = fid.resonance_Hz(m, k_dyn)
         err = err_abs / swing
+        # the current's error where it happens: the ringing's rate times the voltage at that time
+        V_t, dV_t = src["V_of"](t_r), src["dV_of"](t_r)
+        cur = float(np.max(np.abs(src["dC_dlam"]) * (dV_t * (e_r + e_st + e_qs) + np.abs(V_t) * (de_r + de_st + de_qs))))
+        # relative to the full film's peak current, which holds the ringing's own current (at most 1)
+        cur /= max(src["I_peak"], cur, 1e-300)
         zeta = c_dyn / (2 * math.sqrt(k_dyn * m))
-        why = f"resonance {f0:.3g} Hz, damping ratio {zeta:.2g} (damping and branches at the resonance)"
-        need = err_abs > stretch_target
+        why = (f"resonance {f0:.3g} Hz, damping ratio {zeta:.2g} (damping and branches at the resonance); "
+               f"{src['why']}; current {cur:.2g} of its peak")
+        need = err_abs > stretch_target or cur > target
         if auto:
             inertia = need
             decisions.append(Decision("inertia", "on" if inertia else "off",
                                       why + ("; quasi-static misses the target" if need else
                                              "; quasi-static within the target"), 0.0 if need else err, "stretch swing",
-                                      "on" if need else "off"))
+                                      "on" if need else "off", 0.0 if need else cur))
         else:
             decisions.append(Decision("inertia", "on" if inertia else "off", "scene membrane.inertia; " + why,
-                                      0.0 if inertia else err, "stretch swing", "on" if need else "off"))
+                                      0.0 if inertia else err, "stretch swing", "on" if need else "off",
+                                      0.0 if inertia else cur))
             if check and not inertia and need:
                 warnings.warn(FidelityWarning(
-                    f"membrane.inertia = false: the quasi-static film is {err:.2g} of the stretch swing off the "
-                    f"inertial one ({why}), above the target {fid.STRETCH_SHARE * target:g}; inertia = true meets it"),
+                    f"membrane.inertia = false: the quasi-static film is {err:.2g} of the stretch swing and {cur:.2g} "
+                    f"of the current's peak off the inertial one ({why}), above the target "
+                    f"{fid.STRETCH_SHARE * target:g} (stretch), {target:g} (current); inertia = true meets it"),
                     stacklevel=2)
 
     # -- viscous branches (MODEL.md section 3) ---------------------------------------------------------------
     relaxed_idx = []
     if not prescribed and scene.elastomer.branches:
         k_film = max(k_eq, 1e-30)
-        om_mech = max(stretch_omegas + [1.0 / omega_hi if False else 0.0] + [2 * math.pi / a.t_end_s]) \
-            if stretch_omegas else omega_hi
+        # a relaxed branch must follow the fastest motion the run keeps: the drive's stretch harmonics, or the
+        # film's ringing where inertia stays (the branch is its damper there)
+        om_mech = max(stretch_omegas + [2 * math.pi / a.t_end_s]) if stretch_omegas else omega_hi
+        if inertia:
+            om_mech = max(om_mech, w0)
         for i, (b, (kb, tau)) in enumerate(zip(scene.elastomer.branches, branches)):
             e_frozen = fid.frozen_branch_error(kb, k_film, tau, a.t_end_s, swing)
             e_relaxed = fid.relaxed_branch_error(kb, k_film, tau, om_mech, swing)
-            best, e_best = ("frozen", e_frozen) if e_frozen < e_relaxed else ("relaxed", e_relaxed)
-            ok = e_best <= stretch_target
+            # their current errors: the frozen branch's creep at its rate (at most k_b/k swing/tau), the relaxed
+            # branch's lag at the motion's frequency
+            cur_of = (src["dC_dlam"], src["V_max"], src["dV_max"], src["I_peak"])
+            c_frozen = fid.stretch_current_error(e_frozen, kb / k_film * swing / tau, *cur_of)
+            c_relaxed = fid.stretch_current_error(e_relaxed, e_relaxed * om_mech, *cur_of)
+            ok_frozen = e_frozen <= stretch_target and c_frozen <= target
+            ok_relaxed = e_relaxed <= stretch_target and c_relaxed <= target
             what = f"branch {i} (tau {tau:.3g} s)"
-            alt = f"frozen {e_frozen / swing:.2g}, relaxed {e_relaxed / swing:.2g} of the swing"
-            if auto and ok and best == "relaxed":
+            alt = (f"frozen {e_frozen / swing:.2g} (current {c_frozen:.2g}), relaxed {e_relaxed / swing:.2g} "
+                   f"(current {c_relaxed:.2g}) of the swing")
+            best = "relaxed" if ok_relaxed else "frozen" if ok_frozen else "dynamic"
+            if auto and best == "relaxed":
                 relaxed_idx.append(i)
                 decisions.append(Decision(what, "relaxed (removed)", f"far faster than the drive: {alt}",
-                                          e_relaxed / swing, "stretch swing", "relaxed"))
-            elif auto and ok:
+                                          e_relaxed / swing, "stretch swing", "relaxed", c_relaxed))
+            elif auto and best == "frozen":
                 # a frozen branch costs IDA nothing (its rate is ~0): it stays a state, exactly
                 decisions.append(Decision(what, "dynamic (frozen would do)", f"far slower than the run: {alt}; "
-                                          "a frozen branch saves no steps", 0.0, "stretch swing", "frozen"))
+                                          "a frozen branch saves no steps", 0.0, "stretch swing", "frozen", 0.0))
             else:
                 decisions.append(Decision(what, "dynamic", alt + ("" if auto else "; scene elastomer.branches"), 0.0,
-                                          "stretch swing", best if ok else "dynamic"))
+                                          "stretch swing", best, 0.0))
 
     if scene.drive.series_resistance_ohm == 0.0 and scene.electrodes.sheet_resistance_ohm_per_sq == 0.0:
         if a.kind in ("small_signal", "large_signal", "blocking"):
@@ -397,14 +526,29 @@ def make_plan(scene: Scene) -> Plan:
 
 
 def _without_branches(scene: Scene, drop: list[int]) -> Scene:
-    """``scene`` without the Maxwell branches ``drop`` (relaxed: they carry no stress) and their start values."""
+    """``scene`` without the Maxwell branches ``drop`` (relaxed: they carry no stress) and their start values:
+    a shallow copy with new elastomer and initial sections (the others are shared, not deep-copied)."""
     import copy
+    import dataclasses
 
-    s = copy.deepcopy(scene)
-    s.elastomer.branches = [b for i, b in enumerate(s.elastomer.branches) if i not in drop]
-    if s.initial.viscous_stretches:
-        s.initial.viscous_stretches = [x for i, x in enumerate(s.initial.viscous_stretches) if i not in drop]
+    s = copy.copy(scene)
+    s.elastomer = dataclasses.replace(scene.elastomer, branches=[b for i, b in enumerate(scene.elastomer.branches)
+                                                                 if i not in drop])
+    if scene.initial.viscous_stretches:
+        s.initial = dataclasses.replace(scene.initial, viscous_stretches=[
+            x for i, x in enumerate(scene.initial.viscous_stretches) if i not in drop])
     return s
+
+
+def _qs_slope(qs, V):
+    """``d lam / dV`` [1/V] of the relaxed equilibrium curve at ``V`` (vectorised): ``2 V`` times its chord
+    slope in ``V**2`` (the interpolation of :func:`_qs_stretch`), 0 at ``V = 0``."""
+    stable_end = np.argmax(~qs.stable) if not qs.stable.all() else len(qs.stretch)
+    n = max(stable_end, 2)
+    u, x = np.square(qs.voltage_V[:n]), qs.stretch[:n]
+    i = np.clip(np.searchsorted(u, np.square(V), side="right") - 1, 0, n - 2)
+    du = np.maximum(u[i + 1] - u[i], 1e-300)
+    return 2.0 * np.asarray(V, float) * (x[i + 1] - x[i]) / du
 
 
 def _swing(scene: Scene, qs, mech, waveform, prescribed: bool) -> float:
@@ -445,34 +589,62 @@ def with_fidelity(scene: Scene, fidelity: str) -> Scene:
     return scene.replace(analysis={"fidelity": fidelity})
 
 
-def compare_fidelity(scene: Scene, points: int = 4001) -> dict:
+def stated_errors(plan: Plan) -> tuple[float, float]:
+    """(stretch [of the plan's swing], current [of its peak]): the plan's estimated errors summed over its
+    approximating decisions (the bound on their sum)."""
+    stretch = sum(d.error or 0.0 for d in plan.decisions if d.error_of == "stretch swing")
+    current = sum(d.current_error or 0.0 for d in plan.decisions) + sum(
+        d.error or 0.0 for d in plan.decisions if d.error_of == "current")
+    return stretch, current
+
+
+def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 5, reference_rtol: float | None = None) -> dict:
     """Run ``scene`` at its own fidelity and at the plan's (``analysis.fidelity = "auto"``) and measure what
-    the plan saves and costs: wall times [s] and the largest stretch error (of the reference's swing) and
-    current error (of its peak) on ``points`` uniform times, after the switch-on charging (20 feed time
-    constants), against the scene's own run."""
+    the plan saves and costs.
+
+    Times [s]: ``Simulation(scene).run()`` as a user runs it (the plan, the system and the scene's own
+    output rows), after one warm-up run of each (compilation caches), in ``repeats`` interleaved pairs; the
+    medians and their ratio. Errors: the largest stretch error (of the reference's peak-to-peak swing) and
+    current error (of its peak) on ``points`` uniform times after the switch-on charging (20 feed time
+    constants), against a full-fidelity run at ``reference_rtol`` (default the scene's rtol / 100), for the
+    scene's own run and the plan's; with the plan's stated estimates in the same units."""
     import time
 
     from .simulation import Simulation
 
     ref_scene = with_fidelity(scene, "scene")
-    plan = make_plan(with_fidelity(scene, "auto"))
+    auto_scene = with_fidelity(scene, "auto")
+    plan = make_plan(auto_scene)
     t = np.linspace(0.0, scene.analysis.t_end_s, points)
-    out = {}
-    for name, sc in (("scene", ref_scene), ("auto", with_fidelity(plan.scene, "auto"))):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FidelityWarning)
-            t0 = time.perf_counter()
-            r = Simulation(sc).run(output_times=t)
-            out[name] = (time.perf_counter() - t0, r["stretch"], r["current_A"], r.stats["steps"])
-    (t_ref, lam_ref, i_ref, n_ref), (t_auto, lam, i, n_auto) = out["scene"], out["auto"]
-    tau = _feed_time(scene)
-    late = t >= min(20 * tau, 0.01 * t[-1])
-    swing = float(np.ptp(lam_ref)) or 1.0
-    return {"wall_time_scene_s": t_ref, "wall_time_auto_s": t_auto, "speed_up": t_ref / t_auto,
-            "steps_scene": n_ref, "steps_auto": n_auto,
-            "stretch_error": float(np.max(np.abs(lam - lam_ref)[late])) / swing,
-            "current_error": float(np.max(np.abs(i - i_ref)[late]) / np.max(np.abs(i_ref[late]))),
-            "plan": plan}
+    rtol_ref = reference_rtol or scene.analysis.rtol / 100.0
+    tight = ref_scene.replace(analysis={"rtol": rtol_ref})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FidelityWarning)
+        runs = {name: Simulation(sc).run(output_times=t) for name, sc in
+                (("reference", tight), ("scene", ref_scene), ("auto", auto_scene))}
+        times = {"scene": [], "auto": []}
+        steps = {}
+        for _ in range(repeats):
+            for name, sc in (("scene", ref_scene), ("auto", auto_scene)):
+                t0 = time.perf_counter()
+                r = Simulation(sc).run()
+                times[name].append(time.perf_counter() - t0)
+                steps[name] = r.stats["steps"]
+    lam_ref, i_ref = runs["reference"]["stretch"], runs["reference"]["current_A"]
+    late = t >= min(20 * _feed_time(scene), 0.01 * t[-1])
+    ptp = float(np.ptp(lam_ref)) or 1.0
+    i_peak = float(np.max(np.abs(i_ref[late])))
+    out = {"reference_rtol": rtol_ref}
+    for name in ("scene", "auto"):
+        out[f"wall_time_{name}_s"] = float(np.median(times[name]))
+        out[f"steps_{name}"] = steps[name]
+        out[f"stretch_error_{name}"] = float(np.max(np.abs(runs[name]["stretch"] - lam_ref)[late])) / ptp
+        out[f"current_error_{name}"] = float(np.max(np.abs(runs[name]["current_A"] - i_ref)[late])) / i_peak
+    est_stretch, est_current = stated_errors(plan)
+    out.update(speed_up=out["wall_time_scene_s"] / out["wall_time_auto_s"], repeats=repeats,
+               stated_stretch_error=est_stretch * plan.stretch_swing / ptp, stated_current_error=est_current,
+               stretch_error=out["stretch_error_auto"], current_error=out["current_error_auto"], plan=plan)
+    return out
 
 
 def _feed_time(scene: Scene) -> float:
