@@ -79,19 +79,124 @@ def line_current_error(omega: float, R: float, C: float, R_s: float, N: int, lum
     return abs((R_s + Z) / (R_s + ladder_impedance(omega, R, C, N, lumped)) - 1.0)
 
 
-def choose_line(omega: float, R: float, C: float, R_s: float, target: float) -> tuple[int, bool, float]:
-    """(N, lumped, error): the cheapest line that meets ``target`` at ``omega``: the lumped line if it does,
-    else the fewest segments (the error falls as 1/N^2: a guess from N = 16, then checked upwards)."""
-    err = line_current_error(omega, R, C, R_s, 1, True)
-    if err <= target:
-        return 1, True, err
-    e16 = line_current_error(omega, R, C, R_s, 16)
-    N = max(2, min(MAX_SEGMENTS, int(math.ceil(16 * math.sqrt(e16 / target)))))
-    while N > 2 and line_current_error(omega, R, C, R_s, N - 1) <= target:
-        N -= 1
-    while N < MAX_SEGMENTS and line_current_error(omega, R, C, R_s, N) > target:
-        N = min(MAX_SEGMENTS, int(math.ceil(N * 1.1)))
-    return N, False, line_current_error(omega, R, C, R_s, N)
+def choose_line(omega: float, R: float, C: float, R_s: float, target: float,
+                rise_s: float | None = None) -> tuple[int, bool, float]:
+    """(N, lumped, error): the cheapest line that meets ``target``: the lumped line if it does, else the fewest
+    segments. The error is :func:`line_current_error` at ``omega`` (a sine's band) or, for a drive of linear
+    edges of ``rise_s`` [s], :func:`edge_current_error`. Both fall monotonically with N (second order in the
+    band, first order at an edge's corners): a guess from N = 16, then bisection."""
+    known: dict = {}
+    peak = _edge_peak(R, C, R_s, rise_s) if rise_s is not None else 0.0
+
+    def err(N, lumped=False):
+        if (N, lumped) not in known:
+            known[N, lumped] = (line_current_error(omega, R, C, R_s, N, lumped) if rise_s is None else
+                                edge_current_error(R, C, R_s, N, lumped, rise_s, peak))
+        return known[N, lumped]
+    order = 2.0 if rise_s is None else 1.0
+    e = err(1, True)
+    if e <= target:
+        return 1, True, e
+    e16 = err(16)
+    guess = max(2, min(MAX_SEGMENTS, int(math.ceil(16 * (e16 / target) ** (1.0 / order)))))
+    if err(guess) <= target:  # bracket (lo misses, hi meets)
+        hi, lo = guess, guess
+        while lo > 2:
+            lo = max(2, lo // 2)
+            if err(lo) > target:
+                break
+            hi = lo
+        if err(lo) <= target:
+            return lo, False, err(lo)
+    else:
+        lo, hi = guess, guess
+        while hi < MAX_SEGMENTS:
+            hi = min(MAX_SEGMENTS, 2 * hi)
+            if err(hi) <= target:
+                break
+            lo = hi
+        if err(hi) > target:
+            return hi, False, err(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if err(mid) <= target else (mid, hi)
+    return hi, False, err(hi)
+
+
+# -- electrode line at an edge: the time domain by Laplace inversion ------------------------------------------
+# fixed-Talbot inversion (Abate & Valko 2004): f(t) = 0.4/t sum_k Re[gamma_k F(delta_k / t)], M nodes,
+# ~ 1e-6 relative for the smooth responses here (M = 16)
+_TALBOT_M = 16
+_th = np.arange(1, _TALBOT_M) * np.pi / _TALBOT_M
+_cot = 1.0 / np.tan(_th)
+_TALBOT_DELTA = np.concatenate([[2 * _TALBOT_M / 5], 2 * _TALBOT_M / 5 * _th * (_cot + 1j)])
+_TALBOT_GAMMA = np.concatenate([[0.5 * np.exp(_TALBOT_DELTA[0])],
+                                (1 + 1j * (_th + (_th * _cot - 1) * _cot)) * np.exp(_TALBOT_DELTA[1:])])
+
+
+def _talbot(F, t: np.ndarray) -> np.ndarray:
+    """The inverse Laplace transform of ``F`` (vectorised over complex s) at the times ``t > 0``."""
+    s = _TALBOT_DELTA[None, :] / t[:, None]
+    return 0.4 / t * (_TALBOT_GAMMA[None, :] * F(s)).real.sum(axis=1)
+
+
+def _line_impedance_s(s: np.ndarray, R: float, C: float) -> np.ndarray:
+    """:func:`line_impedance` at complex frequencies ``s`` [1/s] (vectorised): ``R / (x tanh x)``,
+    ``x = sqrt(s R C)``."""
+    x = np.sqrt(s * R * C)
+    small = np.abs(x) < 1e-4
+    big = x.real > 20.0
+    safe = np.where(small | big, 1.0, x)
+    Z = R / (safe * np.tanh(safe))
+    Z = np.where(big, R / np.where(big, x, 1.0), Z)
+    return np.where(small, R / 3.0 + 1.0 / (s * C), Z)
+
+
+def _ladder_impedance_s(s: np.ndarray, R: float, C: float, N: int, lumped: bool) -> np.ndarray:
+    """:func:`ladder_impedance` at complex frequencies ``s`` (vectorised continued fraction)."""
+    if lumped:
+        return R / 3.0 + 1.0 / (s * C)
+    yc = s * C / N
+    Z = 1.0 / yc
+    for _ in range(N - 1):
+        Z = 1.0 / (yc + 1.0 / (R / N + Z))
+    return R / (2 * N) + Z
+
+
+def _edge_times(R: float, C: float, R_s: float, rise_s: float, fast: float) -> np.ndarray:
+    tau = (R_s + R / 3.0) * C
+    return np.geomspace(1e-3 * min(fast, rise_s, tau), rise_s + 20.0 * tau + 2.0 * R * C, 80)
+
+
+def _edge_response(Y, t: np.ndarray, rise_s: float) -> float:
+    """Largest |current| of the admittance ``Y(s)`` to a unit-rate linear edge of ``rise_s``: ramp responses
+    ``r = L^-1{Y/s^2}`` at ``t`` (during the edge) and ``r(t + T_r) - r(t)`` (after it)."""
+    both = _talbot(lambda s: Y(s) / s**2, np.concatenate([t, t + rise_s]))
+    r0, r1 = both[:len(t)], both[len(t):]
+    during = np.abs(r0[t <= rise_s])
+    return max(float(np.max(during)) if during.size else 0.0, float(np.max(np.abs(r1 - r0))))
+
+
+def _edge_peak(R: float, C: float, R_s: float, rise_s: float) -> float:
+    """The exact line's peak terminal current [A per V/s of edge rate] on a linear edge of ``rise_s``."""
+    return _edge_response(lambda s: 1.0 / (R_s + _line_impedance_s(s, R, C)),
+                          _edge_times(R, C, R_s, rise_s, R * C), rise_s)
+
+
+def edge_current_error(R: float, C: float, R_s: float, N: int, lumped: bool, rise_s: float,
+                       peak: float | None = None) -> float:
+    """The terminal current's largest error, relative to its peak, of the ladder against the exact line on a
+    linear edge of ``rise_s`` [s] (MODEL.md section 6), in the time domain: the source's rate jumps at the
+    edge's corners, and each corner's current ``rate L^-1{Y/s^2}`` differs first in the line's fastest
+    modes (``R C / N^2``): an error first order in 1/N where the band's is second order (measured, a step
+    on a clamped line: within 0.8-1.0 of a 256-segment run at T_r / RC = 0.1-10)."""
+    if R == 0.0:
+        return 0.0
+    fast = R * C if lumped else R * C / (2 * N) ** 2
+    dY = lambda s: (1.0 / (R_s + _ladder_impedance_s(s, R, C, N, lumped))  # noqa: E731
+                    - 1.0 / (R_s + _line_impedance_s(s, R, C)))
+    peak = _edge_peak(R, C, R_s, rise_s) if peak is None else peak
+    return _edge_response(dY, _edge_times(R, C, R_s, rise_s, fast), rise_s) / max(peak, 1e-300)
 
 
 # -- inertia ------------------------------------------------------------------------------------------------

@@ -183,6 +183,20 @@ def _quasistatic_view(scene: Scene) -> Scene:
     return view
 
 
+def _edge_rise(scene: Scene) -> float | None:
+    """The rise [s] of a drive made of linear edges (step, ramp, square, staircase; a pwl's shortest piece),
+    whose corners set the line's error; None for a smooth drive (its band does)."""
+    d = scene.drive
+    if d.waveform in ("step", "ramp", "staircase"):
+        return d.rise_s
+    if d.waveform == "square":
+        return min(d.rise_s, 0.25 / d.frequency_Hz)
+    if d.waveform == "pwl" and len(d.times_s) > 1:
+        dt = np.diff(np.asarray(d.times_s, float))
+        return float(np.min(dt[dt > 0])) if np.any(dt > 0) else None
+    return None
+
+
 def _drive_band(scene: Scene, tau_feed: float) -> tuple[float, str, list[float]]:
     """(omega_hi [rad/s], why, the stretch's angular frequencies): the drive's highest significant frequency
     for the line, and the frequencies at which the stretch (which follows v^2) is driven."""
@@ -347,22 +361,26 @@ def make_plan(scene: Scene) -> Plan:
         decisions.append(Decision("electrode line", "1 segment", "ideal electrodes (sheet resistance 0)", 0.0,
                                   "current"))
     else:
-        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target)
+        # edges: the corners' current in the time domain (first order in 1/N); a sine: its band (second order)
+        rise = _edge_rise(scene)
+        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target, rise)
         meets = "lumped R/3" if lumped_ok else f"{N_ok} segments"
-        rc = f"RC {R_line * C_tot:.3g} s at {band_why} (w RC = {omega_hi * R_line * C_tot:.3g})"
+        rc = (f"RC {R_line * C_tot:.3g} s at {band_why} (w RC = {omega_hi * R_line * C_tot:.3g})" if rise is None
+              else f"RC {R_line * C_tot:.3g} s at linear edges of {rise:.3g} s (the corners' current, time domain)")
         if auto:
             N, lumped = N_ok, lumped_ok
             decisions.append(Decision("electrode line", meets, f"the cheapest line within the target: {rc}",
                                       err_ok, "current", meets))
         else:
-            err = fid.line_current_error(omega_hi, R_line, C_tot, R_s, N, lumped)
+            err = (fid.line_current_error(omega_hi, R_line, C_tot, R_s, N, lumped) if rise is None else
+                   fid.edge_current_error(R_line, C_tot, R_s, N, lumped, rise))
             choice = "lumped R/3" if lumped else f"{N} midpoint segments"
             decisions.append(Decision("electrode line", choice, f"scene analysis.segments; {rc}", err, "current",
                                       meets))
             if check and err > target:
                 warnings.warn(FidelityWarning(
                     f"analysis.segments = {a.segments}{' (lumped)' if lumped else ''}: the electrode line's current "
-                    f"is {err:.2g} off the exact line at {band_why}, above the target {target:g}; "
+                    f"is {err:.2g} off the exact line at {band_why if rise is None else f'edges of {rise:g} s'}, above the target {target:g}; "
                     f"{meets} meet it (error {err_ok:.2g})"), stacklevel=2)
         if check and scene.initial.kind == "rest" and waveform(0.0) != 0.0:
             # a source that jumps at t = 0 charges the line through its first link: the spike's peak is
