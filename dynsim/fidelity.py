@@ -365,3 +365,18 @@ def relaxed_branch_error(k_branch: float, k_film: float, tau: float, omega: floa
     angular frequency ``omega`` (the steady response of a Maxwell element, ``w tau / sqrt(1 + (w tau)^2)``)."""
     wt = omega * tau
     return k_branch / k_film * swing * wt / math.sqrt(1.0 + wt * wt)
+
+
+def relaxed_branch_transient(k_branch: float, k_film: float, tau: float, rate_jumps: np.ndarray,
+                             window: float, swing: float) -> tuple[float, float]:
+    """(stretch error, its rate [1/s]) of a relaxed branch after the rate jumps of the quasi-static stretch:
+    the full film answers a rate jump ``dr`` stiffer by ``k_b`` until the branch relaxes (~``tau``), a rate
+    error ``k_b/(k + k_b) dr`` and a stretch error ``k_b/(k + k_b) dr tau`` (at most that share of the
+    swing); the jump at t = 0 counts after ``window`` [s] (the switch-on charging, decayed by
+    ``exp(-window/tau)``), a later one at once."""
+    dr = np.abs(np.asarray(rate_jumps, float))
+    if dr.size == 0:
+        return 0.0, 0.0
+    worst = max(float(dr[0]) * math.exp(-window / tau), float(np.max(dr[1:])) if dr.size > 1 else 0.0)
+    share = k_branch / (k_film + k_branch)
+    return min(share * worst * tau, share * swing), share * worst

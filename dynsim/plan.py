@@ -44,6 +44,7 @@ class Decision:
     error_of: str = ""
     meets: str = ""
     current_error: float | None = None  # a mechanical decision's current error, relative to the current's peak
+    alternatives: dict | None = None  # a branch's estimates of each cheaper model: {"frozen": (stretch, current)}
 
 
 @dataclass
@@ -469,6 +470,7 @@ def make_plan(scene: Scene) -> Plan:
     relaxed_idx = []
     if not prescribed and scene.elastomer.branches:
         k_film = max(k_eq, 1e-30)
+        window = min(20 * tau_feed, 0.01 * a.t_end_s)  # the switch-on charging the errors are measured after
         # a relaxed branch must follow the fastest motion the run keeps: the drive's stretch harmonics, or the
         # film's ringing where inertia stays (the branch is its damper there)
         om_mech = max(stretch_omegas + [2 * math.pi / a.t_end_s]) if stretch_omegas else omega_hi
@@ -480,25 +482,32 @@ def make_plan(scene: Scene) -> Plan:
             # their current errors: the frozen branch's creep at its rate (at most k_b/k swing/tau), the relaxed
             # branch's lag at the motion's frequency
             cur_of = (src["dC_dlam"], src["V_max"], src["dV_max"], src["I_peak"])
-            c_frozen = fid.stretch_current_error(e_frozen, kb / k_film * swing / tau, *cur_of)
-            c_relaxed = fid.stretch_current_error(e_relaxed, e_relaxed * om_mech, *cur_of)
+            c_frozen = fid.stretch_current_error(e_frozen, kb / k_film * swing * min(1.0 / tau, om_mech), *cur_of)
+            # a relaxed branch also misses the stiffening k_b/(k + k_b) of the film's response to each rate jump
+            # of x_qs, for ~tau: after the switch-on window (20 feed times) for the start, at once for a later
+            # corner
+            e_tr, de_tr = fid.relaxed_branch_transient(kb, k_film, tau, src["rate_jumps"], window, swing)
+            c_relaxed = fid.stretch_current_error(e_relaxed + e_tr, e_relaxed * om_mech + de_tr, *cur_of)
+            e_relaxed += e_tr
             ok_frozen = e_frozen <= stretch_target and c_frozen <= target
             ok_relaxed = e_relaxed <= stretch_target and c_relaxed <= target
             what = f"branch {i} (tau {tau:.3g} s)"
             alt = (f"frozen {e_frozen / swing:.2g} (current {c_frozen:.2g}), relaxed {e_relaxed / swing:.2g} "
                    f"(current {c_relaxed:.2g}) of the swing")
             best = "relaxed" if ok_relaxed else "frozen" if ok_frozen else "dynamic"
+            options = {"frozen": (e_frozen / swing, c_frozen), "relaxed": (e_relaxed / swing, c_relaxed)}
             if auto and best == "relaxed":
                 relaxed_idx.append(i)
                 decisions.append(Decision(what, "relaxed (removed)", f"far faster than the drive: {alt}",
-                                          e_relaxed / swing, "stretch swing", "relaxed", c_relaxed))
+                                          e_relaxed / swing, "stretch swing", "relaxed", c_relaxed, options))
             elif auto and best == "frozen":
                 # a frozen branch costs IDA nothing (its rate is ~0): it stays a state, exactly
                 decisions.append(Decision(what, "dynamic (frozen would do)", f"far slower than the run: {alt}; "
-                                          "a frozen branch saves no steps", 0.0, "stretch swing", "frozen", 0.0))
+                                          "a frozen branch saves no steps", 0.0, "stretch swing", "frozen", 0.0,
+                                          options))
             else:
                 decisions.append(Decision(what, "dynamic", alt + ("" if auto else "; scene elastomer.branches"), 0.0,
-                                          "stretch swing", best, 0.0))
+                                          "stretch swing", best, 0.0, options))
 
     if scene.drive.series_resistance_ohm == 0.0 and scene.electrodes.sheet_resistance_ohm_per_sq == 0.0:
         if a.kind in ("small_signal", "large_signal", "blocking"):
@@ -616,7 +625,7 @@ def stated_errors(plan: Plan) -> tuple[float, float]:
     return stretch, current
 
 
-def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 5, reference_rtol: float | None = None) -> dict:
+def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 7, reference_rtol: float | None = None) -> dict:
     """Run ``scene`` at its own fidelity and at the plan's (``analysis.fidelity = "auto"``) and measure what
     the plan saves and costs.
 

@@ -95,17 +95,24 @@ def _film(damping=0.0, initial="rest", f=1.0, branches=()):
 def test_inertia_estimate_bounds_the_quasi_static_error(damping, initial):
     """Dropping inertia against the inertial run: from rest the switch-on ringing of an undamped film never
     decays (an error of the order of the swing: inertia needed); from the biased equilibrium only the initial
-    rate rings; the estimate (of the plan's swing) bounds the measured stretch error either way."""
+    rate rings; the estimate (of the plan's swing) bounds the measured stretch error either way, and the
+    current's (a ringing of a 1e-5 stretch is a current error of several % at 1 Hz)."""
     sc = _film(damping, initial)
     t = np.linspace(0.0, sc.analysis.t_end_s, 20001)
-    full = _run(sc, t)["stretch"]
+    full = _run(sc, t)
     qs_scene = sc.replace(membrane={"inertia": False, "damping_Pa_s": damping})
-    measured = np.max(np.abs(_run(qs_scene, t)["stretch"] - full))
+    qs = _run(qs_scene, t)
+    measured = np.max(np.abs(qs["stretch"] - full["stretch"]))
+    late = t > 1e-3 * t[-1]
+    measured_i = np.max(np.abs(qs["current_A"] - full["current_A"])[late]) / np.max(np.abs(full["current_A"][late]))
     with pytest.warns(fid.FidelityWarning, match="membrane.inertia = false"):
         plan = make_plan(qs_scene)
-    est = next(d for d in plan.decisions if d.what == "inertia").error * plan.stretch_swing
+    d = next(d for d in plan.decisions if d.what == "inertia")
+    est = d.error * plan.stretch_swing
     assert measured <= BOUND * est
     assert est <= PESSIMISM * measured
+    # the current: the ringing's rate times the voltage (from rest it is the current's own size)
+    assert measured_i <= BOUND * d.current_error and d.current_error <= PESSIMISM * measured_i
     auto = next(d for d in make_plan(with_fidelity(sc, "auto")).decisions if d.what == "inertia")
     assert auto.choice == "on"  # both miss the stretch target of 1e-4 of the swing
 
@@ -125,3 +132,166 @@ def test_cli_plan_prints_decisions_and_estimates(capsys):
     assert main(["plan", "cnt_multilayer", "--auto"]) == 0
     text = capsys.readouterr().out
     assert "electrode line" in text and "energy ledger          off" in text
+
+
+# -- the electrode line at linear edges ---------------------------------------------------------------------
+def _clamped_edge(N, wf, ratio, lumped=False, target=None):
+    """The clamped line of :func:`_clamped_line` (RC 85 us) driven by linear edges of ``ratio`` x RC: a step
+    from 0 to 500 V after 2 RC, or a 300 +- 200 V square of 40 RC periods (its switch-on excluded below)."""
+    RC = 8.5e-5
+    Tr = ratio * RC
+    if wf == "step":
+        drive = {"waveform": "step", "amplitude_V": 500.0, "bias_V": 0.0, "rise_s": Tr, "start_s": 2 * RC}
+        t_end = 13 * RC + Tr
+    else:
+        f = 1 / (40 * RC + 4 * Tr)
+        drive = {"waveform": "square", "amplitude_V": 200.0, "bias_V": 300.0, "rise_s": Tr, "frequency_Hz": f}
+        t_end = 2 / f
+    sc = _clamped_line(N).replace(drive=dict(drive, series_resistance_ohm=1e4), initial={"kind": "rest"},
+                                  analysis={"t_end_s": t_end, "electrode_model": "lumped" if lumped else "ladder"})
+    return sc.replace(analysis={"fidelity_target": target}) if target else sc
+
+
+@pytest.mark.parametrize("wf, ratio", [("step", 0.1), ("step", 10.0), ("square", 1.0)])
+def test_edge_line_estimate_matches_the_ladder_error_of_a_run(wf, ratio):
+    """A linear edge's corners: the current's error of the N-segment ladder against a 256-segment run,
+    relative to its peak (after the square's switch-on), is first order in 1/N, not the band's second order,
+    and the time-domain estimate (Laplace inversion of the corners' ramp responses) gives it within 20 %;
+    the plan's own N for a 1 % target meets it."""
+    ref_sc = _clamped_edge(256, wf, ratio)
+    t = np.linspace(0.0, ref_sc.analysis.t_end_s, 20001)
+    ref = _run(ref_sc, t)
+    late = ref["time_s"] > (0.0 if wf == "step" else 20 * 8.5e-5)
+    peak = np.max(np.abs(ref["current_A"][late]))
+    measured = {}
+    for N, lumped in ((1, True), (2, False), (8, False)):
+        sc = _clamped_edge(N, wf, ratio, lumped)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fid.FidelityWarning)
+            est = next(d for d in make_plan(sc).decisions if d.what == "electrode line").error
+        measured[N] = np.max(np.abs(_run(sc, t)["current_A"] - ref["current_A"])[late]) / peak
+        assert est / 1.2 <= measured[N] <= 1.2 * est
+    assert measured[2] / measured[8] < 6.0  # first order: 4x per 4x in N (the band's second order: 16x)
+    auto = make_plan(with_fidelity(_clamped_edge(1, wf, ratio, target=1e-2), "auto"))
+    sc = _clamped_edge(auto.segments, wf, ratio, auto.lumped)
+    assert np.max(np.abs(_run(sc, t)["current_A"] - ref["current_A"])[late]) / peak <= 1e-2
+
+
+# -- inertia at edges ---------------------------------------------------------------------------------------
+def _edge_film(drive, damping=0.0):
+    """The film of :func:`_film` (resonance ~150 Hz) driven by linear edges from rest, 0.1 s."""
+    return Scene.from_dict({
+        "device": {"layer_thickness_m": 1e-3, "length_m": 0.02, "width_m": 0.02},
+        "elastomer": {"shear_modulus_Pa": 50e3, "relative_permittivity": 4.8},
+        "electrodes": {"sheet_resistance_ohm_per_sq": 1e3},
+        "drive": dict({"series_resistance_ohm": 1e4}, **drive),
+        "membrane": {"damping_Pa_s": damping},
+        "analysis": {"kind": "transient", "t_end_s": 0.1, "segments": 1, "electrode_model": "lumped",
+                     "ledger": False},
+    })
+
+
+@pytest.mark.parametrize("drive, damping", [
+    ({"waveform": "step", "amplitude_V": 6000.0, "rise_s": 3e-4}, 0.0),  # w0 T_r ~ 0.9: rings like a step
+    ({"waveform": "step", "amplitude_V": 6000.0, "rise_s": 3e-2, "start_s": 0.01}, 0.0),  # w0 T_r ~ 90
+    ({"waveform": "ramp", "amplitude_V": 6000.0, "rise_s": 0.05}, 0.0),  # x_qs ~ t^2: its curvature
+    ({"waveform": "square", "amplitude_V": 3000.0, "bias_V": 3000.0, "frequency_Hz": 20.0, "rise_s": 2e-3}, 30.0),
+    ({"waveform": "staircase", "step_V": 1000.0, "steps": 6, "step_duration_s": 0.015, "rise_s": 1e-3}, 0.0),
+])
+def test_edge_inertia_estimate_bounds_the_quasi_static_error(drive, damping):
+    """Edges ring at their spectrum at the resonance (a linear edge: ``dX sinc(w0 T_r/2)``, a ramp's
+    curvature too): dropping inertia against the inertial run, the estimate from the corners of the
+    quasi-static stretch bounds the stretch and current errors (the current after 0.1 ms) within the band."""
+    sc = _edge_film(drive, damping)
+    t = np.linspace(0.0, 0.1, 40001)
+    full = _run(sc, t)
+    qs_scene = sc.replace(membrane={"inertia": False, "damping_Pa_s": damping})
+    qs = _run(qs_scene, t)
+    late = full["time_s"] > 1e-4
+    measured = np.max(np.abs(qs["stretch"] - full["stretch"]))
+    measured_i = np.max(np.abs(qs["current_A"] - full["current_A"])[late]) / np.max(np.abs(full["current_A"][late]))
+    with pytest.warns(fid.FidelityWarning, match="membrane.inertia = false"):
+        plan = make_plan(qs_scene)
+    d = next(d for d in plan.decisions if d.what == "inertia")
+    est = d.error * plan.stretch_swing
+    assert measured <= BOUND * est and est <= PESSIMISM * measured
+    assert measured_i <= BOUND * d.current_error and d.current_error <= PESSIMISM * measured_i
+
+
+# -- viscous branches ---------------------------------------------------------------------------------------
+def _viscous_film(tau, bias):
+    """A quasi-static film (inertia off: the branch alone differs) with one Maxwell branch of ``tau``, driven
+    by 9 kV peak at 1 Hz for half a period: a biased sine from its equilibrium, or (bias 0) an AC sine from
+    rest, whose stretch ~ v^2 starts without a rate jump."""
+    return Scene.from_dict({
+        "device": {"layer_thickness_m": 1e-3, "length_m": 0.02, "width_m": 0.02},
+        "elastomer": {"shear_modulus_Pa": 50e3, "relative_permittivity": 4.8,
+                      "branches": [{"shear_modulus_Pa": 20e3, "relaxation_time_s": tau}]},
+        "electrodes": {"sheet_resistance_ohm_per_sq": 1e3},
+        "drive": {"waveform": "sine", "bias_V": bias, "amplitude_V": 9000.0 - bias, "frequency_Hz": 1.0,
+                  "series_resistance_ohm": 1e4},
+        "membrane": {"inertia": False},
+        "initial": {"kind": "rest" if bias == 0.0 else "biased_equilibrium"},
+        "analysis": {"kind": "transient", "t_end_s": 0.5, "segments": 1, "electrode_model": "lumped",
+                     "ledger": False, "rtol": 1e-9},
+    })
+
+
+@pytest.mark.parametrize("tau, bias, meets", [(1e-5, 0.0, "relaxed"), (5e3, 6000.0, "frozen"),
+                                              (0.1, 6000.0, "dynamic"), (1e-5, 6000.0, "dynamic")])
+def test_branch_estimates_bound_the_frozen_and_relaxed_errors(tau, bias, meets):
+    """Each viscous-branch decision against the full run: frozen (the dashpot held: tau -> 1e12 s) and
+    relaxed (the branch removed, as the plan's scene drops it). The estimates (frozen: the branch's creep
+    ``k_b/k swing (1 - e^{-t/tau})``; relaxed: its lag ``w tau`` and its stiffening after a rate jump of the
+    quasi-static stretch) bound the measured stretch and current errors (after the switch-on window) within
+    the band; the plan's choice meets the target, a dynamic branch's alternatives both miss it. The last
+    case is relaxed-looking (10 us) but its biased start jumps the stretch rate: the film is stiffer for
+    ~tau, a current error of 1 %."""
+    from dynsim.plan import _feed_time
+
+    sc = _viscous_film(tau, bias)
+    t = np.unique(np.concatenate([np.geomspace(1e-8, 0.5, 3000), np.linspace(0.0, 0.5, 4001)]))
+    full = _run(sc, t)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        plan = make_plan(sc)
+        auto = make_plan(with_fidelity(sc, "auto"))
+    d = next(d for d in plan.decisions if d.what.startswith("branch 0"))
+    assert d.meets == meets
+    late = t >= min(20 * _feed_time(sc), 0.01 * t[-1])
+    peak = np.max(np.abs(full["current_A"][late]))
+    models = {"frozen": sc.replace(elastomer={"branches": [{"shear_modulus_Pa": 20e3, "relaxation_time_s": 1e12}]}),
+              "relaxed": auto.scene.replace(membrane={"inertia": False}) if meets == "relaxed" else
+              sc.replace(elastomer={"branches": []})}
+    if meets == "relaxed":
+        assert not auto.scene.elastomer.branches  # the plan's choice: the branch removed
+    for model in ([meets] if meets != "dynamic" else ["frozen", "relaxed"]):
+        r = _run(models[model], t)
+        stretch = np.max(np.abs(r["stretch"] - full["stretch"])) / plan.stretch_swing
+        current = np.max(np.abs(r["current_A"] - full["current_A"])[late]) / peak
+        est_stretch, est_current = d.alternatives[model]
+        assert stretch <= BOUND * est_stretch and est_stretch <= PESSIMISM * stretch, model
+        assert current <= BOUND * est_current and est_current <= PESSIMISM * current, model
+        if meets == "dynamic":  # the cheaper model really misses the target
+            assert stretch > fid.STRETCH_SHARE * plan.target or current > plan.target
+        else:
+            assert stretch <= fid.STRETCH_SHARE * plan.target and current <= plan.target
+
+
+# -- the 5x scene -------------------------------------------------------------------------------------------
+def test_quasi_static_example_drops_inertia_line_and_branches_within_its_stated_error():
+    """examples/quasi_static_ac.toml (issue 12's 5x target): the plan drops inertia (a smooth start: the
+    stretch ~ v^2 has no rate jump), lumps the line, relaxes the 10 us branch and keeps the 1e5 s one
+    (frozen would do); against the full model at rtol 1e-8 the plan's run (its own tolerance included) is
+    within its stated stretch and current errors, and the statement is not vacuous (within 30x)."""
+    from pathlib import Path
+
+    from dynsim.plan import compare_fidelity
+
+    sc = Scene.from_toml(Path(__file__).parent.parent / "examples" / "quasi_static_ac.toml")
+    c = compare_fidelity(sc, repeats=1)
+    plan = c["plan"]
+    assert not plan.inertia and plan.lumped and len(plan.scene.elastomer.branches) == 1
+    assert c["stretch_error_auto"] <= c["stated_stretch_error"] <= PESSIMISM * c["stretch_error_auto"]
+    assert c["current_error_auto"] <= c["stated_current_error"] <= PESSIMISM * c["current_error_auto"]
+    assert c["steps_auto"] * 4 < c["steps_scene"]  # the ringing inertia resolves
