@@ -256,7 +256,8 @@ def _cmd_plan(args) -> int:
               f"{c['wall_time_auto_s']:.4f} s ({c['steps_auto']} steps): {c['speed_up']:.1f}x (medians of "
               f"{c['repeats']} interleaved runs)")
         print(f"  errors against the scene at rtol {c['reference_rtol']:g}: stretch (of its swing) scene "
-              f"{c['stretch_error_scene']:.2g}, plan {c['stretch_error_auto']:.2g} (stated {c['stated_stretch_error']:.2g}); "
+              f"{c['stretch_error_scene']:.2g}, plan {c['stretch_error_auto']:.2g} "
+              f"(stated {c['stated_stretch_error']:.2g}); "
               f"current (of its peak) scene {c['current_error_scene']:.2g}, plan {c['current_error_auto']:.2g} "
               f"(stated {c['stated_current_error']:.2g})")
     return 0

@@ -163,6 +163,10 @@ def _ladder_impedance_s(s: np.ndarray, R: float, C: float, N: int, lumped: bool)
     return R / (2 * N) + Z
 
 
+# segments evaluated exactly at an edge (20 ms at 1024); beyond, the error is extrapolated
+EDGE_EXACT_MAX = 1024
+
+
 def _edge_times(R: float, C: float, R_s: float, rise_s: float, fast: float) -> np.ndarray:
     tau = (R_s + R / 3.0) * C
     return np.geomspace(1e-3 * min(fast, rise_s, tau), rise_s + 20.0 * tau + 2.0 * R * C, 80)
@@ -192,6 +196,13 @@ def edge_current_error(R: float, C: float, R_s: float, N: int, lumped: bool, ris
     on a clamped line: within 0.8-1.0 of a 256-segment run at T_r / RC = 0.1-10)."""
     if R == 0.0:
         return 0.0
+    if not lumped and N > EDGE_EXACT_MAX:
+        # the continued fraction costs O(N) per frequency: beyond EDGE_EXACT_MAX, the local order of the
+        # last doubling (1 where the first link dominates, 2 once the feed does) carries it on
+        e1 = edge_current_error(R, C, R_s, EDGE_EXACT_MAX // 2, False, rise_s, peak)
+        e2 = edge_current_error(R, C, R_s, EDGE_EXACT_MAX, False, rise_s, peak)
+        p = min(2.0, max(1.0, math.log2(e1 / e2))) if e2 > 0 else 2.0
+        return e2 * (EDGE_EXACT_MAX / N) ** p
     fast = R * C if lumped else R * C / (2 * N) ** 2
     dY = lambda s: (1.0 / (R_s + _ladder_impedance_s(s, R, C, N, lumped))  # noqa: E731
                     - 1.0 / (R_s + _line_impedance_s(s, R, C)))
@@ -244,7 +255,7 @@ def _accumulate(p: complex, t: np.ndarray, w: np.ndarray) -> np.ndarray:
 _SUB = np.unique(np.concatenate([np.linspace(0.0, 1.0, 41), np.geomspace(1e-4, 1.0, 25)]))
 # corners evaluated one by one (a longer periodic drive: its first corners; the ringing they excite builds up
 # within the film's decay time, and an undamped film's resonance within a few drive periods)
-MAX_CORNERS = 20000
+MAX_CORNERS = 2000
 
 
 def corner_response(m: float, c: float, k: float, jump: float, t_corner: np.ndarray, rate_jump: np.ndarray,
@@ -319,7 +330,8 @@ def corner_response(m: float, c: float, k: float, jump: float, t_corner: np.ndar
                     + (old * np.abs(poles)[None, None, :]).sum(axis=2)).ravel())
         if ringing and np.any(beyond[sl]):
             rows = np.nonzero(beyond[sl])[0] + lo
-            env = np.exp(poles.real[None, None, :] * far[rows, :, None]) * (np.abs(a[rows, None, :]) + carry[rows, None, :])
+            env = (np.exp(poles.real[None, None, :] * far[rows, :, None])
+                   * (np.abs(a[rows, None, :]) + carry[rows, None, :]))
             ts.append((t_corner[rows, None] + far[rows]).ravel())
             es.append((env.sum(axis=2) + np.abs(held[rows, None])).ravel())
             des.append((env * np.abs(poles)[None, None, :]).sum(axis=2).ravel())

@@ -250,7 +250,8 @@ def _qs_input(scene: Scene, waveform, qs, mech, tau_feed: float) -> dict:
     if w in _PIECEWISE_LINEAR:
         # on each piece v is linear (slope s): x_qs' = x_eq'(v) s, x_qs'' = x_eq''(v) s^2, taken constant on the
         # piece (the rates at its ends exact): x_qs piecewise quadratic, its rate and curvature jump at corners
-        tb = np.array([0.0] + waveform.breakpoints(t_end)[:fid.MAX_CORNERS] + [t_end])
+        t_last = _corner_horizon(d, t_end)
+        tb = np.array([0.0] + waveform.breakpoints(t_last)[:fid.MAX_CORNERS] + [t_last])
         Vb = np.array([waveform(t) for t in tb])
         dt = np.diff(tb)
         slopes = np.diff(Vb) / dt
@@ -381,7 +382,8 @@ def make_plan(scene: Scene) -> Plan:
             if check and err > target:
                 warnings.warn(FidelityWarning(
                     f"analysis.segments = {a.segments}{' (lumped)' if lumped else ''}: the electrode line's current "
-                    f"is {err:.2g} off the exact line at {band_why if rise is None else f'edges of {rise:g} s'}, above the target {target:g}; "
+                    f"is {err:.2g} off the exact line at {band_why if rise is None else f'edges of {rise:g} s'}, "
+                    f"above the target {target:g}; "
                     f"{meets} meet it (error {err_ok:.2g})"), stacklevel=2)
         if check and scene.initial.kind == "rest" and waveform(0.0) != 0.0:
             # a source that jumps at t = 0 charges the line through its first link: the spike's peak is
@@ -442,7 +444,8 @@ def make_plan(scene: Scene) -> Plan:
         err = err_abs / swing
         # the current's error where it happens: the ringing's rate times the voltage at that time
         V_t, dV_t = src["V_of"](t_r), src["dV_of"](t_r)
-        cur = float(np.max(np.abs(src["dC_dlam"]) * (dV_t * (e_r + e_st + e_qs) + np.abs(V_t) * (de_r + de_st + de_qs))))
+        cur = float(np.max(np.abs(src["dC_dlam"]) * (dV_t * (e_r + e_st + e_qs)
+                                                     + np.abs(V_t) * (de_r + de_st + de_qs))))
         # relative to the full film's peak current, which holds the ringing's own current (at most 1)
         cur /= max(src["I_peak"], cur, 1e-300)
         zeta = c_dyn / (2 * math.sqrt(k_dyn * m))
@@ -565,6 +568,15 @@ def _without_branches(scene: Scene, drop: list[int]) -> Scene:
         s.initial = dataclasses.replace(scene.initial, viscous_stretches=[
             x for i, x in enumerate(scene.initial.viscous_stretches) if i not in drop])
     return s
+
+
+def _corner_horizon(d, t_end: float) -> float:
+    """The time [s] up to which the inertia estimate follows a drive's corners: the run, or a square wave's
+    first ``MAX_CORNERS / 4`` periods (its ringing builds up within the film's decay time; a run of 1e9
+    periods is refused later, by its memory)."""
+    if d.waveform == "square":
+        return min(t_end, d.start_s + (fid.MAX_CORNERS // 4) / d.frequency_Hz)
+    return t_end
 
 
 def _qs_slope(qs, V):
