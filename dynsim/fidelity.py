@@ -79,24 +79,36 @@ def line_current_error(omega: float, R: float, C: float, R_s: float, N: int, lum
     return abs((R_s + Z) / (R_s + ladder_impedance(omega, R, C, N, lumped)) - 1.0)
 
 
-def choose_line(omega: float, R: float, C: float, R_s: float, target: float,
-                rise_s: float | None = None) -> tuple[int, bool, float]:
-    """(N, lumped, error): the cheapest line that meets ``target``: the lumped line if it does, else the fewest
-    segments. The error is :func:`line_current_error` at ``omega`` (a sine's band) or, for a drive of linear
-    edges of ``rise_s`` [s], :func:`edge_current_error`. Both fall monotonically with N (second order in the
-    band, first order at an edge's corners): a guess from N = 16, then bisection."""
+def choose_line(omega: float, R: float, C: float, R_s: float, target: float, rise_s: float | None = None,
+                stretch_gain: float = 0.0, stretch_target: float = math.inf) -> tuple[int, bool, float]:
+    """(N, lumped, current error): the cheapest line that meets ``target``: the lumped line if it does, else the
+    fewest segments. The error is :func:`line_current_error` at ``omega`` (a sine's band) or, for a drive of
+    linear edges of ``rise_s`` [s], :func:`edge_current_error`; with a ``stretch_gain`` [stretch per relative
+    charge error] the stretch error ``stretch_gain x`` (the charge's relative error: the same ratio at a
+    sine's frequency, :func:`edge_charge_error` at an edge) must meet ``stretch_target`` too. The errors
+    fall monotonically with N (second order in the band, first order at an edge's corners): a guess from
+    N = 16, then bisection."""
     known: dict = {}
     peak = _edge_peak(R, C, R_s, rise_s) if rise_s is not None else 0.0
 
     def err(N, lumped=False):
         if (N, lumped) not in known:
-            known[N, lumped] = (line_current_error(omega, R, C, R_s, N, lumped) if rise_s is None else
-                                edge_current_error(R, C, R_s, N, lumped, rise_s, peak))
-        return known[N, lumped]
+            if rise_s is None:
+                e = line_current_error(omega, R, C, R_s, N, lumped)
+                q = e
+            else:
+                e = edge_current_error(R, C, R_s, N, lumped, rise_s, peak)
+                q = edge_charge_error(R, C, R_s, N, lumped, rise_s) if stretch_gain > 0.0 else 0.0
+            known[N, lumped] = (e, max(e / target, stretch_gain * q / stretch_target))
+        return known[N, lumped][1] * target  # the worse of the two, in units of the current target
+
+    def current(N, lumped=False):
+        err(N, lumped)
+        return known[N, lumped][0]
     order = 2.0 if rise_s is None else 1.0
     e = err(1, True)
     if e <= target:
-        return 1, True, e
+        return 1, True, current(1, True)
     e16 = err(16)
     guess = max(2, min(MAX_SEGMENTS, int(math.ceil(16 * (e16 / target) ** (1.0 / order)))))
     if err(guess) <= target:  # bracket (lo misses, hi meets)
@@ -107,7 +119,7 @@ def choose_line(omega: float, R: float, C: float, R_s: float, target: float,
                 break
             hi = lo
         if err(lo) <= target:
-            return lo, False, err(lo)
+            return lo, False, current(lo)
     else:
         lo, hi = guess, guess
         while hi < MAX_SEGMENTS:
@@ -116,11 +128,11 @@ def choose_line(omega: float, R: float, C: float, R_s: float, target: float,
                 break
             lo = hi
         if err(hi) > target:
-            return hi, False, err(hi)
+            return hi, False, current(hi)
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (lo, mid) if err(mid) <= target else (mid, hi)
-    return hi, False, err(hi)
+    return hi, False, current(hi)
 
 
 # -- electrode line at an edge: the time domain by Laplace inversion ------------------------------------------
@@ -208,6 +220,23 @@ def edge_current_error(R: float, C: float, R_s: float, N: int, lumped: bool, ris
                     - 1.0 / (R_s + _line_impedance_s(s, R, C)))
     peak = _edge_peak(R, C, R_s, rise_s) if peak is None else peak
     return _edge_response(dY, _edge_times(R, C, R_s, rise_s, fast), rise_s) / max(peak, 1e-300)
+
+
+def edge_charge_error(R: float, C: float, R_s: float, N: int, lumped: bool, rise_s: float) -> float:
+    """The film's charge error of the ladder against the exact line on a linear edge of ``rise_s`` [s],
+    relative to the edge's charge step: ``max |rate L^-1{(Y_N - Y)/s^3}| / (C rate T_r)`` (the edge's and
+    after it). At low frequency ``Y = sC - s^2 C^2 (R_s + R_eff)``: the ladder's series resistance is
+    ``R/3 (1 + 1/(2 N^2))`` (first link ``R/2N``), so its charge lags by ``C R / (6 N^2)``, second order; the
+    stretch follows the charge (the Maxwell stress ~ v^2, MODEL.md section 4), so this is the line's
+    stretch error per unit of the edge's stretch."""
+    if R == 0.0:
+        return 0.0
+    if not lumped and N > EDGE_EXACT_MAX:
+        return edge_charge_error(R, C, R_s, EDGE_EXACT_MAX, False, rise_s) * (EDGE_EXACT_MAX / N) ** 2
+    fast = R * C if lumped else R * C / (2 * N) ** 2
+    dY = lambda s: (1.0 / (R_s + _ladder_impedance_s(s, R, C, N, lumped))  # noqa: E731
+                    - 1.0 / (R_s + _line_impedance_s(s, R, C))) / s
+    return _edge_response(dY, _edge_times(R, C, R_s, rise_s, fast), rise_s) / (C * rise_s)
 
 
 # -- inertia ------------------------------------------------------------------------------------------------

@@ -45,6 +45,7 @@ class Decision:
     meets: str = ""
     current_error: float | None = None  # a mechanical decision's current error, relative to the current's peak
     alternatives: dict | None = None  # a branch's estimates of each cheaper model: {"frozen": (stretch, current)}
+    stretch_error: float | None = None  # an electrical decision's stretch error, relative to the swing
 
 
 @dataclass
@@ -246,7 +247,7 @@ def _qs_input(scene: Scene, waveform, qs, mech, tau_feed: float) -> dict:
         return mech.capacitance(x_eq(V)) * np.asarray(V, float)
 
     out = {"x0": float(x_eq(waveform(0.0))), "steady": [], "curvature": 0.0, "jerk": 0.0, "V_max": V_max,
-           "dC_dlam": dC}
+           "dC_dlam": dC, "dV_charge": V_max}
     if w in _PIECEWISE_LINEAR:
         # on each piece v is linear (slope s): x_qs' = x_eq'(v) s, x_qs'' = x_eq''(v) s^2, taken constant on the
         # piece (the rates at its ends exact): x_qs piecewise quadratic, its rate and curvature jump at corners
@@ -261,7 +262,7 @@ def _qs_input(scene: Scene, waveform, qs, mech, tau_feed: float) -> dict:
                    dV_of=lambda t: np.abs(slopes[np.clip(np.searchsorted(tb, t, side="right") - 1, 0, len(dt) - 1)]),
                    corners=tb[:-1], rate_jumps=r_start - np.concatenate([[0.0], r_end[:-1]]),
                    accel_jumps=np.diff(np.concatenate([[0.0], acc])), lag=True,
-                   dV_max=float(np.max(np.abs(slopes))),
+                   dV_max=float(np.max(np.abs(slopes))), dV_charge=float(np.max(np.abs(np.diff(Vb)))),
                    I_peak=float(np.max(np.abs(np.diff(charge(Vb))) / np.maximum(dt, tau_feed))),
                    why=f"{len(tb) - 1} linear pieces (edges of {d.rise_s:g} s)" if w != "pwl" else
                    f"{len(tb) - 1} pwl pieces")
@@ -287,6 +288,7 @@ def _qs_input(scene: Scene, waveform, qs, mech, tau_feed: float) -> dict:
         out.update(V_of=lambda t: d.bias_V + d.amplitude_V * np.sin(om * t),
                    dV_of=lambda t: np.abs(d.amplitude_V * om * np.cos(om * t)),
                    steady=[(k * om, float(spec[k])) for k in range(1, 7)], dV_max=abs(d.amplitude_V) * om,
+                   dV_charge=abs(d.amplitude_V),
                    I_peak=float(np.max(np.abs(I))), why="the sine's harmonics and its start")
     elif w == "function":
         ts = np.linspace(0.0, t_end, 4097)
@@ -357,6 +359,19 @@ def make_plan(scene: Scene) -> Plan:
     R_s = scene.drive.series_resistance_ohm
     tau_feed = (R_s + R_line / 3.0) * C_tot
     omega_hi, band_why, stretch_omegas = _drive_band(scene, tau_feed)
+    src = _qs_input(scene, waveform, qs, mech, tau_feed)
+    # the stretch follows the film's charge: a relative charge error of the line, times the charge's swing
+    # (an edge's step, a sine's amplitude) and d lam/dV, is its stretch error (twice that at an edge on an
+    # inertial film, which overshoots a sudden change of its stress). d lam/dV: the relaxed curve's
+    # steepest, at most that of the swing (2 swing / V at the peak: the swing holds the unrelaxed cap a
+    # fast edge sees)
+    if prescribed:
+        stretch_gain = 0.0
+    else:
+        slope_max = float(np.max(np.abs(_qs_slope(qs, np.linspace(0.0, src["V_max"], 65)))))
+        slope = min(slope_max, 2.0 * swing / src["V_max"])
+        overshoot = 2.0 if (mb.inertia or auto) and _edge_rise(scene) is not None else 1.0
+        stretch_gain = src["dV_charge"] * slope * overshoot
     if sheet.R_sq0 == 0.0:
         # ideal electrodes: every segment sits at the tab voltage, one segment is the exact model
         N, lumped = 1, False
@@ -365,25 +380,34 @@ def make_plan(scene: Scene) -> Plan:
     else:
         # edges: the corners' current in the time domain (first order in 1/N); a sine: its band (second order)
         rise = _edge_rise(scene)
-        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target, rise)
+        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target, rise, stretch_gain,
+                                                  stretch_target)
+
+        def line_stretch(N, lumped):
+            q = (fid.line_current_error(omega_hi, R_line, C_tot, R_s, N, lumped) if rise is None else
+                 fid.edge_charge_error(R_line, C_tot, R_s, N, lumped, rise)) if stretch_gain > 0 else 0.0
+            return stretch_gain * q / swing
         meets = "lumped R/3" if lumped_ok else f"{N_ok} segments"
         rc = (f"RC {R_line * C_tot:.3g} s at {band_why} (w RC = {omega_hi * R_line * C_tot:.3g})" if rise is None
               else f"RC {R_line * C_tot:.3g} s at linear edges of {rise:.3g} s (the corners' current, time domain)")
         if auto:
             N, lumped = N_ok, lumped_ok
-            decisions.append(Decision("electrode line", meets, f"the cheapest line within the target: {rc}",
-                                      err_ok, "current", meets))
+            st = line_stretch(N, lumped)
+            decisions.append(Decision("electrode line", meets, f"the cheapest line within the target: {rc}; "
+                                      f"stretch {st:.2g} of the swing", err_ok, "current", meets, stretch_error=st))
         else:
             err = (fid.line_current_error(omega_hi, R_line, C_tot, R_s, N, lumped) if rise is None else
                    fid.edge_current_error(R_line, C_tot, R_s, N, lumped, rise))
             choice = "lumped R/3" if lumped else f"{N} midpoint segments"
-            decisions.append(Decision("electrode line", choice, f"scene analysis.segments; {rc}", err, "current",
-                                      meets))
-            if check and err > target:
+            st = line_stretch(N, lumped)
+            decisions.append(Decision("electrode line", choice, f"scene analysis.segments; {rc}; stretch {st:.2g} "
+                                      "of the swing", err, "current", meets, stretch_error=st))
+            if check and (err > target or st > fid.STRETCH_SHARE * target):
                 warnings.warn(FidelityWarning(
                     f"analysis.segments = {a.segments}{' (lumped)' if lumped else ''}: the electrode line's current "
-                    f"is {err:.2g} off the exact line at {band_why if rise is None else f'edges of {rise:g} s'}, "
-                    f"above the target {target:g}; "
+                    f"is {err:.2g} off the exact line at {band_why if rise is None else f'edges of {rise:g} s'} "
+                    f"(the stretch {st:.2g} of its swing), above the target {target:g} "
+                    f"({fid.STRETCH_SHARE * target:g} for the stretch); "
                     f"{meets} meet it (error {err_ok:.2g})"), stacklevel=2)
         if check and scene.initial.kind == "rest" and waveform(0.0) != 0.0:
             # a source that jumps at t = 0 charges the line through its first link: the spike's peak is
@@ -425,7 +449,6 @@ def make_plan(scene: Scene) -> Plan:
                    float(_qs_stretch(qs, ini.voltage_V if ini.voltage_V is not None else waveform(0.0)))
                    if ini.kind == "biased_equilibrium" else lam0)
         rate_start = (ini.stretch_rate_per_s or 0.0) if ini.kind == "state" else 0.0
-        src = _qs_input(scene, waveform, qs, mech, tau_feed)
         # the stretch follows the film's charge, which lags the source by the feed: its spectrum at the
         # resonance is the source's times |1/(1 + j w0 tau_feed)|
         feed = 1.0 / math.sqrt(1.0 + (w0 * tau_feed) ** 2)
@@ -631,7 +654,8 @@ def with_fidelity(scene: Scene, fidelity: str) -> Scene:
 def stated_errors(plan: Plan) -> tuple[float, float]:
     """(stretch [of the plan's swing], current [of its peak]): the plan's estimated errors summed over its
     approximating decisions (the bound on their sum)."""
-    stretch = sum(d.error or 0.0 for d in plan.decisions if d.error_of == "stretch swing")
+    stretch = sum(d.error or 0.0 for d in plan.decisions if d.error_of == "stretch swing") + sum(
+        d.stretch_error or 0.0 for d in plan.decisions)
     current = sum(d.current_error or 0.0 for d in plan.decisions) + sum(
         d.error or 0.0 for d in plan.decisions if d.error_of == "current")
     return stretch, current
@@ -669,6 +693,9 @@ def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 7, referen
                 r = Simulation(sc).run()
                 times[name].append(time.perf_counter() - t0)
                 steps[name] = r.stats["steps"]
+    # every run on the times t (its rows also hold the drive's breakpoints and any event)
+    at_t = {name: {k: np.interp(t, r["time_s"], r[k]) for k in ("stretch", "current_A")} for name, r in runs.items()}
+    runs = at_t
     lam_ref, i_ref = runs["reference"]["stretch"], runs["reference"]["current_A"]
     late = t >= min(20 * _feed_time(scene), 0.01 * t[-1])
     ptp = float(np.ptp(lam_ref)) or 1.0
