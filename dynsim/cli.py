@@ -255,7 +255,8 @@ def _cmd_plan(args) -> int:
         print(f"  measured: scene {c['wall_time_scene_s']:.4f} s ({c['steps_scene']} steps), plan "
               f"{c['wall_time_auto_s']:.4f} s ({c['steps_auto']} steps): {c['speed_up']:.1f}x (medians of "
               f"{c['repeats']} interleaved runs)")
-        print(f"  errors against the scene at rtol {c['reference_rtol']:g}: stretch (of its swing) scene "
+        print(f"  errors against the scene at rtol {c['reference_rtol']:g}, {c['reference_segments']} segments: "
+              f"stretch (of its swing) scene "
               f"{c['stretch_error_scene']:.2g}, plan {c['stretch_error_auto']:.2g} "
               f"(stated {c['stated_stretch_error']:.2g}); "
               f"current (of its peak) scene {c['current_error_scene']:.2g}, plan {c['current_error_auto']:.2g} "

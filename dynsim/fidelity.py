@@ -80,26 +80,20 @@ def line_current_error(omega: float, R: float, C: float, R_s: float, N: int, lum
 
 
 def choose_line(omega: float, R: float, C: float, R_s: float, target: float, rise_s: float | None = None,
-                stretch_gain: float = 0.0, stretch_target: float = math.inf) -> tuple[int, bool, float]:
+                stretch_ratio=None) -> tuple[int, bool, float]:
     """(N, lumped, current error): the cheapest line that meets ``target``: the lumped line if it does, else the
     fewest segments. The error is :func:`line_current_error` at ``omega`` (a sine's band) or, for a drive of
-    linear edges of ``rise_s`` [s], :func:`edge_current_error`; with a ``stretch_gain`` [stretch per relative
-    charge error] the stretch error ``stretch_gain x`` (the charge's relative error: the same ratio at a
-    sine's frequency, :func:`edge_charge_error` at an edge) must meet ``stretch_target`` too. The errors
-    fall monotonically with N (second order in the band, first order at an edge's corners): a guess from
-    N = 16, then bisection."""
+    linear edges of ``rise_s`` [s], :func:`edge_current_error`; ``stretch_ratio(N, lumped)``, the line's
+    stretch error over its target, must be at most 1 too. The errors fall monotonically with N (second order
+    in the band, first order at an edge's corners): a guess from N = 16, then bisection."""
     known: dict = {}
     peak = _edge_peak(R, C, R_s, rise_s) if rise_s is not None else 0.0
 
     def err(N, lumped=False):
         if (N, lumped) not in known:
-            if rise_s is None:
-                e = line_current_error(omega, R, C, R_s, N, lumped)
-                q = e
-            else:
-                e = edge_current_error(R, C, R_s, N, lumped, rise_s, peak)
-                q = edge_charge_error(R, C, R_s, N, lumped, rise_s) if stretch_gain > 0.0 else 0.0
-            known[N, lumped] = (e, max(e / target, stretch_gain * q / stretch_target))
+            e = (line_current_error(omega, R, C, R_s, N, lumped) if rise_s is None else
+                 edge_current_error(R, C, R_s, N, lumped, rise_s, peak))
+            known[N, lumped] = (e, max(e / target, stretch_ratio(N, lumped) if stretch_ratio else 0.0))
         return known[N, lumped][1] * target  # the worse of the two, in units of the current target
 
     def current(N, lumped=False):
@@ -237,6 +231,31 @@ def edge_charge_error(R: float, C: float, R_s: float, N: int, lumped: bool, rise
     dY = lambda s: (1.0 / (R_s + _ladder_impedance_s(s, R, C, N, lumped))  # noqa: E731
                     - 1.0 / (R_s + _line_impedance_s(s, R, C))) / s
     return _edge_response(dY, _edge_times(R, C, R_s, rise_s, fast), rise_s) / (C * rise_s)
+
+
+def ladder_series_resistance(R: float, N: int, lumped: bool) -> float:
+    """The low-frequency series resistance [ohm] of the line as built (``Z = 1/(j w C) + R_eff``): ``R/3``
+    lumped; the midpoint ladder ``R/2N + R (N - 1) N (2N - 1) / (6 N^3) = R/3 (1 + 1/(2 N^2))``."""
+    return R / 3.0 if lumped else R / (2 * N) + R * (N - 1) * N * (2 * N - 1) / (6.0 * N**3)
+
+
+def switch_on_charge_error(R: float, C: float, R_s: float, N: int, lumped: bool, tau_feed: float,
+                           w_film: float | None) -> float:
+    """The film's relative charge error, as its stretch feels it, when the source jumps at t = 0 from rest.
+
+    The charge error itself peaks at the first link's share (first order in 1/N) but lasts only ~``RC``: an
+    inertial film of resonance ``w_film`` [rad/s] answers such a short error with its impulse, ``w_film x
+    int dq/Q dt``, and ``int dq dt = V C^2 (R_eff - R/3)`` (the line's series resistance as built against
+    the exact line's, :func:`ladder_series_resistance`; second order in 1/N; for the lumped line, exact to
+    that order, the next: the exact line's ``- j w R^2 C / 45``, ``w (RC)^2 / 45``). A quasi-static film
+    (``w_film = None``) follows the charge at once and forgets it: nothing is left after the switch-on
+    window (20 feed times, by when the line's modes have decayed)."""
+    if R == 0.0 or w_film is None:
+        return 0.0
+    fast = min(R * C / (2 * N) ** 2, tau_feed)
+    peak = edge_charge_error(R, C, R_s, N, lumped, 1e-3 * fast)
+    shift = abs(ladder_series_resistance(R, N, lumped) - R / 3.0) * C + w_film * (R * C) ** 2 / 45.0
+    return min(2.0 * peak, w_film * shift)
 
 
 # -- inertia ------------------------------------------------------------------------------------------------

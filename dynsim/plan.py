@@ -372,6 +372,10 @@ def make_plan(scene: Scene) -> Plan:
         slope = min(slope_max, 2.0 * swing / src["V_max"])
         overshoot = 2.0 if (mb.inertia or auto) and _edge_rise(scene) is not None else 1.0
         stretch_gain = src["dV_charge"] * slope * overshoot
+        # the film's resonance, roughly (springs at rest, branches as springs): it filters a short charge error
+        w_film = math.sqrt(max(float(mech.elastic_stiffness(lam0) - mech.load_stiffness(lam0)) + sum(
+            float(con.nominal_stiffness(mech.mode, 1.0, b.shear_modulus_Pa, b.lock_Jm)) / lam0**2
+            for b in scene.elastomer.branches), 1e-30) / mech.inertia)
     if sheet.R_sq0 == 0.0:
         # ideal electrodes: every segment sits at the tab voltage, one segment is the exact model
         N, lumped = 1, False
@@ -380,13 +384,33 @@ def make_plan(scene: Scene) -> Plan:
     else:
         # edges: the corners' current in the time domain (first order in 1/N); a sine: its band (second order)
         rise = _edge_rise(scene)
-        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target, rise, stretch_gain,
-                                                  stretch_target)
+        # a source that jumps at t = 0 from rest is an edge too: the charge the film takes through the line
+        # sets the ringing it starts with (an undamped film keeps it)
+        jump_V = abs(waveform(0.0)) if scene.initial.kind == "rest" else 0.0
 
         def line_stretch(N, lumped):
+            """The line's stretch error, of the swing: the drive's band or edges, and the switch-on jump."""
+            if stretch_gain == 0.0:
+                return 0.0
             q = (fid.line_current_error(omega_hi, R_line, C_tot, R_s, N, lumped) if rise is None else
-                 fid.edge_charge_error(R_line, C_tot, R_s, N, lumped, rise)) if stretch_gain > 0 else 0.0
-            return stretch_gain * q / swing
+                 fid.edge_charge_error(R_line, C_tot, R_s, N, lumped, rise))
+            e = stretch_gain * q
+            if jump_V > 0.0:
+                e += jump_V * slope * fid.switch_on_charge_error(R_line, C_tot, R_s, N, lumped, tau_feed,
+                                                                 w_film if (mb.inertia or auto) else None)
+            return e / swing
+
+        # the stretch error moves the current too (C(lam) v), ringing at the resonance on an inertial film
+        w_line = 0.0 if prescribed else w_film if (mb.inertia or auto) else max(stretch_omegas
+                                                                                 + [2 * math.pi / a.t_end_s])
+
+        def line_ratio(N, lumped):
+            e = line_stretch(N, lumped) * swing
+            cur = fid.stretch_current_error(e, w_line * e, src["dC_dlam"], src["V_max"], src["dV_max"],
+                                            src["I_peak"]) if not prescribed else 0.0
+            return max(e / stretch_target, cur / target)
+
+        N_ok, lumped_ok, err_ok = fid.choose_line(omega_hi, R_line, C_tot, R_s, target, rise, line_ratio)
         meets = "lumped R/3" if lumped_ok else f"{N_ok} segments"
         rc = (f"RC {R_line * C_tot:.3g} s at {band_why} (w RC = {omega_hi * R_line * C_tot:.3g})" if rise is None
               else f"RC {R_line * C_tot:.3g} s at linear edges of {rise:.3g} s (the corners' current, time domain)")
@@ -491,6 +515,15 @@ def make_plan(scene: Scene) -> Plan:
                     f"of the current's peak off the inertial one ({why}), above the target "
                     f"{fid.STRETCH_SHARE * target:g} (stretch), {target:g} (current); inertia = true meets it"),
                     stacklevel=2)
+
+        # the line's stretch error moves the charge C(lam) v too: on an inertial film it rings at w0
+        line = next((d for d in decisions if d.what == "electrode line"), None)
+        if line is not None and line.stretch_error:
+            e_line = line.stretch_error * swing
+            w_line = w0 if inertia else max(stretch_omegas + [2 * math.pi / a.t_end_s])
+            line.current_error = fid.stretch_current_error(e_line, w_line * e_line, src["dC_dlam"], src["V_max"],
+                                                           src["dV_max"], src["I_peak"])
+            line.reason += f" (current {line.current_error:.2g} of its peak through the stretch)"
 
     # -- viscous branches (MODEL.md section 3) ---------------------------------------------------------------
     relaxed_idx = []
@@ -651,6 +684,10 @@ def with_fidelity(scene: Scene, fidelity: str) -> Scene:
     return scene.replace(analysis={"fidelity": fidelity})
 
 
+# the finest line a comparison's reference uses (its cost grows with N)
+REFERENCE_MAX_SEGMENTS = 128
+
+
 def stated_errors(plan: Plan) -> tuple[float, float]:
     """(stretch [of the plan's swing], current [of its peak]): the plan's estimated errors summed over its
     approximating decisions (the bound on their sum)."""
@@ -669,7 +706,8 @@ def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 7, referen
     output rows), after one warm-up run of each (compilation caches), in ``repeats`` interleaved pairs; the
     medians and their ratio. Errors: the largest stretch error (of the reference's peak-to-peak swing) and
     current error (of its peak) on ``points`` uniform times after the switch-on charging (20 feed time
-    constants), against a full-fidelity run at ``reference_rtol`` (default the scene's rtol / 100), for the
+    constants, or 1 % of the run if shorter), against a full-fidelity run at ``reference_rtol`` (default the
+    scene's rtol / 100) on a line finer than either run's (4x, 64 to REFERENCE_MAX_SEGMENTS segments), for the
     scene's own run and the plan's; with the plan's stated estimates in the same units."""
     import time
 
@@ -680,7 +718,10 @@ def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 7, referen
     plan = make_plan(auto_scene)
     t = np.linspace(0.0, scene.analysis.t_end_s, points)
     rtol_ref = reference_rtol or scene.analysis.rtol / 100.0
-    tight = ref_scene.replace(analysis={"rtol": rtol_ref})
+    # the reference: full fidelity, tighter than both runs (a line finer than either, inertia, every branch)
+    N_ref = min(REFERENCE_MAX_SEGMENTS, max(64, 4 * max(scene.analysis.segments, plan.segments)))
+    fine = {"segments": N_ref, "electrode_model": "ladder"} if scene.electrodes.sheet_resistance_ohm_per_sq > 0 else {}
+    tight = ref_scene.replace(analysis={"rtol": rtol_ref, **fine})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FidelityWarning)
         runs = {name: Simulation(sc).run(output_times=t) for name, sc in
@@ -700,7 +741,7 @@ def compare_fidelity(scene: Scene, points: int = 4001, repeats: int = 7, referen
     late = t >= min(20 * _feed_time(scene), 0.01 * t[-1])
     ptp = float(np.ptp(lam_ref)) or 1.0
     i_peak = float(np.max(np.abs(i_ref[late])))
-    out = {"reference_rtol": rtol_ref}
+    out = {"reference_rtol": rtol_ref, "reference_segments": N_ref if fine else 1}
     for name in ("scene", "auto"):
         out[f"wall_time_{name}_s"] = float(np.median(times[name]))
         out[f"steps_{name}"] = steps[name]

@@ -177,14 +177,18 @@ def test_edge_line_estimate_matches_the_ladder_error_of_a_run(wf, ratio):
     assert np.max(np.abs(_run(sc, t)["current_A"] - ref["current_A"])[late]) / peak <= 1e-2
 
 
-@pytest.mark.parametrize("name, t_end, Ns", [("vhb_step", 0.05, (1, 2, 8)), ("cnt_multilayer", 0.15, (4, 16))])
-def test_line_stretch_estimate_bounds_the_stretch_error_of_a_run(name, t_end, Ns):
+@pytest.mark.parametrize("name, t_end, Ns, order", [("vhb_step", 0.05, (1, 2, 8), True),
+                                                   ("cnt_multilayer", 0.15, (4, 16), True),
+                                                   ("vhb_sine", 0.05, (1, 2, 8), False)])
+def test_line_stretch_estimate_bounds_the_stretch_error_of_a_run(name, t_end, Ns, order):
     """The line also moves the stretch, through the charge the Maxwell stress follows. At an edge (vhb_step's
     1 ms step, 50 ms): the ladder's series resistance is ``R/3 (1 + 1/(2 N^2))``, so its charge lags the
     exact line's by ``C R / (6 N^2)``: a stretch error second order in 1/N (4x per doubling), estimated from
     the relative charge error in the time domain times the edge's stretch (twice, on an inertial film). On
     a sine (cnt_multilayer, w RC ~ 2): the charge's relative error at the drive frequency times the stretch
-    per volt. Against 128 segments, both bound the measured stretch error within the band."""
+    per volt. vhb_sine switches 2 kV on from rest: that jump is an edge too, whose charge sets the ringing
+    the undamped film keeps (and the current it carries). Against 128 segments, the estimates bound the
+    measured stretch and current errors within the band."""
     from dynsim import builtin
 
     sc = builtin.load(name).replace(analysis={"t_end_s": t_end, "ledger": False, "rtol": 1e-9})
@@ -192,18 +196,26 @@ def test_line_stretch_estimate_bounds_the_stretch_error_of_a_run(name, t_end, Ns
 
     def stretch(N):
         r = _run(sc.replace(analysis={"segments": N, "electrode_model": "lumped" if N == 1 else "ladder"}), t)
-        return np.interp(t, r["time_s"], r["stretch"])
+        return np.interp(t, r["time_s"], r["stretch"]), np.interp(t, r["time_s"], r["current_A"])
 
-    ref = stretch(128)
+    from dynsim.plan import _feed_time
+
+    ref, i_ref = stretch(128)
+    late = t >= min(20 * _feed_time(sc), 0.5 * t_end)  # after the switch-on charging
     measured = {}
     for N in Ns:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fid.FidelityWarning)
             plan = make_plan(sc.replace(analysis={"segments": N, "electrode_model": "lumped" if N == 1 else "ladder"}))
-        est = next(d for d in plan.decisions if d.what == "electrode line").stretch_error * plan.stretch_swing
-        measured[N] = np.max(np.abs(stretch(N) - ref))
+        d = next(d for d in plan.decisions if d.what == "electrode line")
+        est = d.stretch_error * plan.stretch_swing
+        lam, i = stretch(N)
+        measured[N] = np.max(np.abs(lam - ref))
         assert measured[N] <= BOUND * est and est <= PESSIMISM * measured[N]
-    assert measured[Ns[-2]] / measured[Ns[-1]] > 12.0  # second order: 16x per 4x in N
+        current = np.max(np.abs(i - i_ref)[late]) / np.max(np.abs(i_ref[late]))
+        assert current <= BOUND * (d.error + d.current_error)
+    if order:
+        assert measured[Ns[-2]] / measured[Ns[-1]] > 12.0  # second order: 16x per 4x in N
 
 
 # -- inertia at edges ---------------------------------------------------------------------------------------
