@@ -455,7 +455,7 @@ class _UserData:
         d[K.D_Q0] = s.sQ.start if band is None and s.ledger and not s.ideal_source else -1
         dr = s.waveform.drive
         d[K.D_WAVE] = K.WAVE_CODES[dr.waveform]
-        d[K.D_RATE] = s.ideal_source and s.ledger  # the only reader of dv_s/dt (DeaSystem._time_inputs)
+        d[K.D_RATE] = s.reads_source_rate  # the ledger's dv_s/dt (DeaSystem._time_inputs)
         sc[K.S_BIAS] = dr.bias_V
         for slot, key in ((K.S_AMP, "amplitude_V"), (K.S_FREQ, "frequency_Hz"), (K.S_START, "start_s"),
                           (K.S_RISE, "rise_s"), (K.S_DUTY, "duty"), (K.S_STEP_DUR, "step_duration_s"),

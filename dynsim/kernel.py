@@ -458,6 +458,14 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
         f[q + 5] = -mV * (s_el + s_br - s_e) * dlam_p if prescribed else 0.0
         if P[I_BDQ] >= 0:  # the breakdown channels' dissipation (system.ledger_names)
             f[q + 6] = d_bd
+        elif P[PORT_EXT] == 0.0:
+            # int Q dv_s: the source energy by parts, [v_s Q] - int Q dv_s (docs/ledger.md). v_s i0 above carries
+            # the port current's error (a derivative's: the feed drop's cancellation, IDA's BDF rate), which the
+            # drive's bias and the reactive power cycled each period add up; the charge is a state, dv_s/dt exact
+            charge = 0.0
+            for j in range(int(P[N_SEG])):
+                charge += y[j]
+            f[q + 6] = P[C0_SEG] * charge * vs_rate
 
 
 @njit(cache=True)
@@ -680,8 +688,8 @@ def newton_band(t, y, vs, lam_max, P, B, S, rows, cols, keep, mass, cj, vals, ba
 def ledger_newton_entries(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
     """``-d f_q / d y_c`` of the ledger rows q >= q0 (the last rows) in every state column c < q0 into the
     Newton matrix ``JJ``, by forward differences of the compiled rows (steps 1e-7 of the state, at least
-    1e-10: the stretch-like states are offsets from rest). The twin of ``dynsim.solve._ledger_newton_entries``
-    (the same expressions in the same order: the same entries to the bit), here so that the cfunc sees it."""
+    1e-10: the stretch-like states are offsets from rest). Both solve paths call it (``solve._jacfn_factory`` and
+    the compiled Jacobian callback), so their Newton matrices agree to the bit."""
     n = len(y)
     rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f0)
     yh[:] = y
@@ -776,7 +784,8 @@ def ida_callbacks():
                     f0 = carray(tmp1[0][slot], n, dtype=np.float64)
                     f1 = carray(tmp2[0][slot], n, dtype=np.float64)
                     yh = carray(tmp3[0][slot], n, dtype=np.float64)
-                    ledger_newton_entries(t, y, vs, 0.0, scal[S_LAM_P], 0.0, scal[S_LAM_MAX], P, B, dims[D_Q0], A,
+                    rate = waveform_rate(dims[D_WAVE], scal, tp, vp_, dims[D_STEPS], t) if dims[D_RATE] != 0 else 0.0
+                    ledger_newton_entries(t, y, vs, rate, scal[S_LAM_P], 0.0, scal[S_LAM_MAX], P, B, dims[D_Q0], A,
                                           f0, f1, yh)
             else:
                 ldim = dims[D_LDIM]

@@ -234,8 +234,8 @@ class TransientResult:
         sysm = self.system
         if not sysm.ledger:
             raise ValueError("the energy ledger was not integrated (analysis.ledger = false)")
-        Q = self.solution.y[-1, sysm.sQ] - self.solution.y[0, sysm.sQ]
-        terms = dict(zip(sysm.ledger_names, Q))
+        rows = [0, len(self.t) - 1]
+        terms = {k: v[-1] for k, v in sysm.ledger_series(self.t[rows], self.solution.y[rows]).items()}
         mech = sysm.mech
         ends = {k: self[k][[0, -1]] for k in ("electrostatic_energy_J", "elastic_energy_J", "kinetic_energy_J", "stretch")}
         d = {k: float(v[1] - v[0]) for k, v in ends.items()}

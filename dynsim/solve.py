@@ -30,7 +30,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from . import kernel
 from .circuit import mna
@@ -282,28 +281,11 @@ def _jacfn_factory(system: DeaSystem, storage: str):
             kernel.newton_matrix(t, y, inputs[0], electrode.lam_max, P, B, S, rows, cols, keep, mass, cj, vals,
                                  JJ, dense)
             with np.errstate(all="ignore"):  # a non-finite state is IDA's to report, not a warning here
-                _ledger_newton_entries(t, y, *inputs, electrode.lam_max, P, B, system.sQ.start, JJ, f0, f1, yh)
+                kernel.ledger_newton_entries(t, y, *inputs, electrode.lam_max, P, B, system.sQ.start, JJ, f0, f1, yh)
         if circ is not None:
             mna.subtract_jacobian(y, circ.source_values(t), system.sw, *c_args, JJ)
 
     return jac, band
-
-
-@njit(cache=True)
-def _ledger_newton_entries(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, q0, JJ, f0, f1, yh):
-    """``-d f_q / d y_c`` of the ledger rows q >= q0 (the last rows) in every state column c < q0 into the
-    Newton matrix ``JJ``, by forward differences of the compiled rows (steps 1e-7 of the state, at least
-    1e-10: the stretch-like states are offsets from rest)."""
-    n = len(y)
-    kernel.rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f0)
-    yh[:] = y
-    for c in range(q0):
-        yh[c] = y[c] + 1e-7 * max(abs(y[c]), 1e-3)
-        kernel.rows(t, yh, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f1)
-        h = yh[c] - y[c]  # the step as represented
-        for r in range(q0, n):
-            JJ[r, c] = (f0[r] - f1[r]) / h
-        yh[c] = y[c]
 
 
 # -- output rows ------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ The start (:meth:`DeaSystem.initial_state`) is the scene's ``[initial]`` section
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,7 +142,13 @@ class DeaSystem:
             self.sw = asm.initial_switches()  # the switch vector; a controller runtime drives it in place
             self.port_indices = (asm.branch_index[asm.port.name], asm.node(asm.port.a), asm.node(asm.port.b))
         self.breakdown = scene.breakdown if scene.breakdown.enabled else None
-        self.ledger_names = LEDGER + (("D_breakdown",) if self.breakdown is not None else ())
+        # the source energy by parts (docs/ledger.md): a Thevenin or ideal drive whose rate is known and whose
+        # charge only the port moves; a circuit's port voltage is an unknown, a clearing removes charge
+        self.source_by_parts = ledger and circuit is None and self.breakdown is None
+        self.ledger_names = LEDGER + (("D_breakdown",) if self.breakdown is not None else
+                                      ("Q_dvs",) if self.source_by_parts else ())
+        # the kernel reads dv_s/dt for an ideal source's ledger (its current) and for the source energy by parts
+        self.reads_source_rate = ledger and (self.ideal_source or self.source_by_parts)
         self.sQ = lay.add("energy", "J", True, len(self.ledger_names)) if ledger else slice(0, 0)
         # the breakdown channels' energy and charge quadratures per segment (MODEL.md section 8), after the
         # ledger: the ledger's Newton entries (solve._ledger_newton_entries) cover every row from the ledger on
@@ -283,19 +290,24 @@ class DeaSystem:
         return self.membrane.force_partials(lam, xi, el, self.N)
 
     # -- f(t, y) ------------------------------------------------------------------------------------------
-    def _time_inputs(self, t: float) -> tuple[float, float, float, float]:
-        """(v_s, dv_s/dt, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel (dv_s/dt only where an
-        ideal source's ledger reads it)."""
-        vs_rate = self.waveform.rate(t) if self.ideal_source and self.ledger else 0.0
+    def _time_inputs(self, t: float, after: bool = False) -> tuple[float, float, float, float]:
+        """(v_s, dv_s/dt, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel (dv_s/dt only where the
+        ledger reads it). dv_s/dt is the left limit at a corner (IDA steps onto it from the left), or with
+        ``after`` the right limit (the derivative a restart at the corner starts from)."""
+        vs_rate = 0.0
+        if self.reads_source_rate:
+            vs_rate = self.waveform.rate(math.nextafter(t, math.inf) if after else t)
         if self.prescribed:
             lam_p, rate = self.prescribed_stretch(t)
             return self.waveform(t), vs_rate, float(lam_p[0]), float(rate[0])
         return self.waveform(t), vs_rate, 0.0, 0.0
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """f(t, y) of ``M y' = f`` (compiled, :mod:`dynsim.kernel`)."""
+        """f(t, y) of ``M y' = f`` (compiled, :mod:`dynsim.kernel`) going forward from ``t``: the ledger's rates
+        with the drive's rate after a corner at ``t`` (the restarts' consistent derivative; the residual has
+        the rate before it)."""
         f = np.empty(self.n)
-        kernel.rows(t, y, *self._time_inputs(t), self.lam_max, self._P, self._B, f)
+        kernel.rows(t, y, *self._time_inputs(t, after=True), self.lam_max, self._P, self._B, f)
         if self.circuit is not None:
             c = self.circuit
             mna.rows(y, c.source_values(t), self.sw, c.E, c.par, c.gmem, c.gamma_flat, c.node_rows, f)
@@ -314,7 +326,7 @@ class DeaSystem:
     def residual_function(self):
         """:meth:`residual` as a closure over its constants: IDA calls it ~10^3-10^4 times per run and every
         attribute look-up is ~5 % of a call."""
-        if self.prescribed or (self.ideal_source and self.ledger) or self.circuit is not None:
+        if self.prescribed or self.reads_source_rate or self.circuit is not None:
             return self.residual
         res_k, mass, P, B, vs, el = kernel.residual, self.mass, self._P, self._B, self.waveform, self.electrode
 
@@ -337,7 +349,24 @@ class DeaSystem:
         """Rates of the ledger quadratures [W], gathered from the blocks' energy terms (MODEL.md section 9)."""
         p = {**self.port.powers(t, ctx), **self.electrode.powers(ctx), **self.membrane.powers(t, ctx),
              "D_breakdown": 0.0}  # the blocks have no breakdown channels: the kernel is their only statement
+        if self.source_by_parts:  # Q dv_s/dt: the source energy by parts (ledger_series)
+            p["Q_dvs"] = self.C0 * float(np.sum(ctx.u)) * self.waveform.rate(t)
         return np.array([p[k] for k in self.ledger_names])
+
+    def ledger_series(self, t: np.ndarray, Y: np.ndarray) -> dict[str, np.ndarray]:
+        """Every ledger term [J] at the rows ``t`` [s], ``Y`` (states in rows), counted from the first row.
+
+        The source energy of a Thevenin or ideal drive is ``[v_s Q] - int Q dv_s`` (docs/ledger.md): the charge
+        ``Q`` is a state and the quadrature ``Q_dvs`` integrates it against the drive's exact rate, where the
+        quadrature ``E_source`` of ``v_s i0`` integrates the port current, which IDA holds only to the accuracy
+        of a derivative. ``Q_dvs`` itself is not a term of the balance and is left out."""
+        Y = np.atleast_2d(np.asarray(Y, float))
+        D = Y[:, self.sQ] - Y[0, self.sQ]
+        out = {k: D[:, i] for i, k in enumerate(self.ledger_names) if k != "Q_dvs"}
+        if self.source_by_parts:
+            vQ = np.array([self.waveform(tk) for tk in np.atleast_1d(t)]) * self.C0 * Y[:, self.sU].sum(axis=1)
+            out["E_source"] = vQ - vQ[0] - D[:, self.ledger_names.index("Q_dvs")]
+        return out
 
     def port_voltage(self, y: np.ndarray):
         """v(tab) - v(ret) of a drive circuit's actuator port in state(s) ``y`` (rows) [V]."""
