@@ -57,6 +57,7 @@ class Plan:
     stretch_swing: float
     first_step: float = 0.0
     current_output: str = "link"  # how the terminal current is computed (``tolerances`` decides)
+    source_energy: str = "power"  # the ledger's estimate of the source energy (``tolerances`` decides)
     decisions: list[Decision] = field(default_factory=list)
 
     fidelity: str = "scene"  # "scene": the scene's word (warned where it misses the target); "auto": the plan's
@@ -141,6 +142,23 @@ class Plan:
             why = "current limiter" if system.port.I_lim is not None else f"feed drop ~{drop:.2g} of the drive"
         self.decisions.append(Decision("terminal current", "rate of total charge" if self.current_output ==
                                        "rate_of_charge" else "link current", why))
+        # The ledger's source energy (docs/ledger.md): the quadrature of v_s i0 carries the port current's error,
+        # which IDA holds to a derivative's accuracy (~ the voltage error over R_feed); by parts, [v_s Q] -
+        # int Q dv_s, carries the charge's (~ C_tot x the voltage error) over each swing of the drive. By parts
+        # is the accurate one where the feed's time constant is shorter than the drive's (measured: periods_1e4
+        # 2.3e-4 -> 1.8e-7 at rtol 1e-6; benchmarks/reference.py 6.9 -> 0.015 rtol), v_s i0 where it is longer
+        # (a line slower than its drive: 7.5 rtol by parts, 0.03 rtol as v_s i0)
+        if system.q_dvs_row and R_feed * C_tot < t_drive:
+            self.source_energy = "by_parts"
+            why = f"feed time constant {R_feed * C_tot:.3g} s < drive {t_drive:.3g} s: the charge carries the energy"
+        else:
+            self.source_energy = "power"
+            why = ("the drive circuit's port" if system.circuit is not None else "the clearings remove charge"
+                   if system.breakdown is not None else
+                   f"feed time constant {R_feed * C_tot:.3g} s >= drive {t_drive:.3g} s: the current carries it")
+        if self.ledger:
+            self.decisions.append(Decision("source energy", "[v_s Q] - int Q dv_s" if self.source_energy ==
+                                           "by_parts" else "int v_s i0 dt", why))
         # the first step must resolve the fastest electrical time constant: IDA's own estimate starts from
         # y' = 0 at rest and fails its error test repeatedly on a charging edge
         tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s

@@ -235,7 +235,8 @@ class TransientResult:
         if not sysm.ledger:
             raise ValueError("the energy ledger was not integrated (analysis.ledger = false)")
         rows = [0, len(self.t) - 1]
-        terms = {k: v[-1] for k, v in sysm.ledger_series(self.t[rows], self.solution.y[rows]).items()}
+        terms = sysm.ledger_series(self.t[rows], self.solution.y[rows], self.plan.source_energy)
+        terms = {k: v[-1] for k, v in terms.items()}
         mech = sysm.mech
         ends = {k: self[k][[0, -1]] for k in ("electrostatic_energy_J", "elastic_energy_J", "kinetic_energy_J", "stretch")}
         d = {k: float(v[1] - v[0]) for k, v in ends.items()}
@@ -262,10 +263,12 @@ class TransientResult:
         sinks = sum(v for k, v in out.items() if k != "source_energy_J")
         residual = out["source_energy_J"] - sinks
         # relative to the largest energy that moved, or that was stored at the start (a run from a charged
-        # start in which nothing moves would otherwise divide rounding by rounding); the elastic energy at the
-        # start is left out: it holds the prestretch, which the run does not exchange
+        # start in which nothing moves would otherwise divide rounding by rounding; the elastic energy at the
+        # start is left out: it holds the prestretch, which the run does not exchange), and at least the energy
+        # of the film at 1 V (the plan resolves voltages relative to at least 1 V): the terms of a run at a drive
+        # of 1e-60 V are rounding, relative to themselves anything
         stored0 = max(float(ends["electrostatic_energy_J"][0]), float(ends["kinetic_energy_J"][0]))
-        scale = max(max(abs(v) for v in out.values()), stored0, 1e-300)
+        scale = max(max(abs(v) for v in out.values()), stored0, 0.5 * sysm.C0 * sysm.N)
         out["residual_J"] = residual
         out["relative_residual"] = abs(residual) / scale
         return out

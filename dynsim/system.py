@@ -142,13 +142,14 @@ class DeaSystem:
             self.sw = asm.initial_switches()  # the switch vector; a controller runtime drives it in place
             self.port_indices = (asm.branch_index[asm.port.name], asm.node(asm.port.a), asm.node(asm.port.b))
         self.breakdown = scene.breakdown if scene.breakdown.enabled else None
-        # the source energy by parts (docs/ledger.md): a Thevenin or ideal drive whose rate is known and whose
-        # charge only the port moves; a circuit's port voltage is an unknown, a clearing removes charge
-        self.source_by_parts = ledger and circuit is None and self.breakdown is None
+        # the quadrature Q_dvs of the source energy by parts (docs/ledger.md): a Thevenin or ideal drive, whose
+        # rate is known and whose charge only the port moves (a circuit's port voltage is an unknown, a clearing
+        # removes charge); the plan chooses which estimate of the source energy the ledger reports
+        self.q_dvs_row = ledger and circuit is None and self.breakdown is None
         self.ledger_names = LEDGER + (("D_breakdown",) if self.breakdown is not None else
-                                      ("Q_dvs",) if self.source_by_parts else ())
-        # the kernel reads dv_s/dt for an ideal source's ledger (its current) and for the source energy by parts
-        self.reads_source_rate = ledger and (self.ideal_source or self.source_by_parts)
+                                      ("Q_dvs",) if self.q_dvs_row else ())
+        # the kernel reads dv_s/dt for an ideal source's ledger (its current) and for Q_dvs
+        self.reads_source_rate = ledger and (self.ideal_source or self.q_dvs_row)
         self.sQ = lay.add("energy", "J", True, len(self.ledger_names)) if ledger else slice(0, 0)
         # the breakdown channels' energy and charge quadratures per segment (MODEL.md section 8), after the
         # ledger: the ledger's Newton entries (solve._ledger_newton_entries) cover every row from the ledger on
@@ -349,21 +350,24 @@ class DeaSystem:
         """Rates of the ledger quadratures [W], gathered from the blocks' energy terms (MODEL.md section 9)."""
         p = {**self.port.powers(t, ctx), **self.electrode.powers(ctx), **self.membrane.powers(t, ctx),
              "D_breakdown": 0.0}  # the blocks have no breakdown channels: the kernel is their only statement
-        if self.source_by_parts:  # Q dv_s/dt: the source energy by parts (ledger_series)
+        if self.q_dvs_row:  # Q dv_s/dt: the source energy by parts (ledger_series)
             p["Q_dvs"] = self.C0 * float(np.sum(ctx.u)) * self.waveform.rate(t)
         return np.array([p[k] for k in self.ledger_names])
 
-    def ledger_series(self, t: np.ndarray, Y: np.ndarray) -> dict[str, np.ndarray]:
+    def ledger_series(self, t: np.ndarray, Y: np.ndarray, source: str = "power") -> dict[str, np.ndarray]:
         """Every ledger term [J] at the rows ``t`` [s], ``Y`` (states in rows), counted from the first row.
 
-        The source energy of a Thevenin or ideal drive is ``[v_s Q] - int Q dv_s`` (docs/ledger.md): the charge
-        ``Q`` is a state and the quadrature ``Q_dvs`` integrates it against the drive's exact rate, where the
-        quadrature ``E_source`` of ``v_s i0`` integrates the port current, which IDA holds only to the accuracy
-        of a derivative. ``Q_dvs`` itself is not a term of the balance and is left out."""
+        ``source`` (the plan's ``source_energy``): ``"power"``, the source energy is the quadrature of
+        ``v_s i0``; ``"by_parts"`` (a Thevenin or ideal drive), it is ``[v_s Q] - int Q dv_s`` (docs/ledger.md),
+        the charge ``Q`` a state and the quadrature ``Q_dvs`` of it against the drive's exact rate: accurate
+        where the port current, held by IDA only to a derivative's accuracy, cancels digits. ``Q_dvs`` is not a
+        term of the balance and is left out."""
+        if source not in ("power", "by_parts") or (source == "by_parts" and not self.q_dvs_row):
+            raise ValueError(f"source = {source!r}: 'power', or 'by_parts' for a Thevenin or ideal drive's ledger")
         Y = np.atleast_2d(np.asarray(Y, float))
         D = Y[:, self.sQ] - Y[0, self.sQ]
         out = {k: D[:, i] for i, k in enumerate(self.ledger_names) if k != "Q_dvs"}
-        if self.source_by_parts:
+        if source == "by_parts":
             vQ = np.array([self.waveform(tk) for tk in np.atleast_1d(t)]) * self.C0 * Y[:, self.sU].sum(axis=1)
             out["E_source"] = vQ - vQ[0] - D[:, self.ledger_names.index("Q_dvs")]
         return out

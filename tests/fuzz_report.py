@@ -2,7 +2,8 @@
 
     cd tests && ../.venv/bin/python fuzz_report.py --scenes 200 --seed 1
 
-Each scene ends in one of: ``ran, ledger closed`` (relative residual below 100 x rtol), ``ran, ledger open``,
+Each scene ends in one of: ``ran, ledger closed`` (relative residual below 100 x rtol), ``ran, ledger open
+(max_order k)``,
 ``stopped by <event>``, ``refused: SceneError``, ``failed: SolverError``, or ``other exception`` (a defect).
 """
 
@@ -10,8 +11,12 @@ from __future__ import annotations
 
 import argparse
 import collections
+import sys
 import time
 import traceback
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this tree's dynsim, not an installed one
 
 from hypothesis import HealthCheck, given, seed, settings
 
@@ -36,7 +41,8 @@ def outcome(data: dict) -> str:
     if stops:
         return f"stopped by {stops[0]}"
     ok = ledger["relative_residual"] < max(100 * scene.analysis.rtol, 1e-6)
-    return "ran, ledger closed" if ok else "ran, ledger open"
+    # the BDF order: at orders 1-2 the ledger's quadratures add up their local errors (docs/ledger.md)
+    return "ran, ledger closed" if ok else f"ran, ledger open (max_order {scene.analysis.max_order})"
 
 
 def main() -> None:

@@ -73,7 +73,7 @@ def cases() -> list[StressCase]:
     out.append(StressCase("periods_1e4", _film(
         drive={"waveform": "sine", "amplitude_V": 500.0, "bias_V": 500.0, "frequency_Hz": 1e4},
         membrane={"damping_Pa_s": 5.0}, analysis={"t_end_s": 1.0, "segments": 1, "output_points": 2000}),
-        "ledger", wall_limit_s=300.0, slow=True))
+        "ledger", wall_limit_s=300.0, slow=True, ledger_factor=1.0))  # closes at its tolerance (0.18 rtol)
     # one segment and 4096 segments on a resistive line
     for N in (1, 4096):
         out.append(StressCase(f"segments_{N}", _film(

@@ -289,12 +289,13 @@ def test_random_valid_scenes_run_or_raise_a_dynsim_error(data):
     assert ledger3 == ledger
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open defect (issue 13 item 6): on about 9 % of random valid scenes the ledger closes only to more than "
-    "100 x rtol (tests/fuzz_report.py --scenes 100 --seed 1: 88 closed, 9 open, 3 solver failures)"))
-@settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])  # no shrinking: the defect is known
-@given(transient_scenes())
-def test_random_valid_scenes_close_the_energy_ledger(data):
+def _at_orders(orders) -> st.SearchStrategy:
+    """The random scenes with ``analysis.max_order`` drawn from ``orders`` (the generator's other keys as drawn)."""
+    return st.tuples(transient_scenes(), st.sampled_from(orders)).map(
+        lambda x: {**x[0], "analysis": {**x[0]["analysis"], "max_order": x[1]}})
+
+
+def _ledger_closes(data) -> None:
     try:
         scene = Scene.from_dict(data)
     except SceneError:
@@ -304,3 +305,22 @@ def test_random_valid_scenes_close_the_energy_ledger(data):
     except DynsimError:
         return
     assert ledger["relative_residual"] < max(100.0 * scene.analysis.rtol, 1e-6), ledger
+
+
+@settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])
+@given(_at_orders([3, 4, 5]))
+def test_random_valid_scenes_close_the_energy_ledger(data):
+    """Within 100 x rtol at BDF orders 3-5 (docs/ledger.md; the plan's estimate of the source energy)."""
+    _ledger_closes(data)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open (issue 13 item 6, docs/ledger.md): at BDF orders 1-2 (analysis.max_order) the quadratures' local errors, "
+    "each up to their absolute tolerance, add up without the contraction that keeps the states accurate: "
+    "about N_steps x atol (dc at order 1, 33838 steps: 168 rtol). Here 10 of 20 scenes run, 1 stays open (pwl at "
+    "order 1: 271 rtol); of 20 scenes drawn at every order 6 stay open, all at orders 1-2 (5 at order 1: 168-421 "
+    "rtol, a sine at order 2: 496 rtol), none at orders 3-5"))
+@settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])  # no shrinking: the limit is known
+@given(_at_orders([1, 2]))
+def test_random_valid_scenes_close_the_energy_ledger_at_low_orders(data):
+    _ledger_closes(data)
