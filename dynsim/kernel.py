@@ -74,7 +74,8 @@ def pack(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     P[K_LINE] = 2.0 * line.L0 / (line.W0 * line.n)
     P[SHARE0] = line.share[0]
     P[R_S], P[I_LIM] = port.R_s, port.I_lim or 0.0
-    P[LEDGER], P[VOLUME] = system.ledger, mech.volume
+    # 0: no ledger; 1: the ledger; 2: the ledger with the quadrature Q_dvs of the source energy by parts
+    P[LEDGER], P[VOLUME] = (2.0 if system.q_dvs_row else 1.0) if system.ledger else 0.0, mech.volume
     P[IDEAL] = port.ideal
     ext = getattr(system, "circuit", None) is not None
     P[PORT_EXT] = ext
@@ -458,7 +459,7 @@ def rows(t, y, vs, vs_rate, lam_p, dlam_p, lam_max, P, B, f):
         f[q + 5] = -mV * (s_el + s_br - s_e) * dlam_p if prescribed else 0.0
         if P[I_BDQ] >= 0:  # the breakdown channels' dissipation (system.ledger_names)
             f[q + 6] = d_bd
-        elif P[PORT_EXT] == 0.0:
+        elif P[LEDGER] == 2.0:
             # int Q dv_s: the source energy by parts, [v_s Q] - int Q dv_s (docs/ledger.md). v_s i0 above carries
             # the port current's error (a derivative's: the feed drop's cancellation, IDA's BDF rate), which the
             # drive's bias and the reactive power cycled each period add up; the charge is a state, dv_s/dt exact

@@ -148,7 +148,7 @@ class Plan:
         # is the accurate one where the feed's time constant is shorter than the drive's (measured: periods_1e4
         # 2.3e-4 -> 1.8e-7 at rtol 1e-6; benchmarks/reference.py 6.9 -> 0.015 rtol), v_s i0 where it is longer
         # (a line slower than its drive: 7.5 rtol by parts, 0.03 rtol as v_s i0)
-        if system.q_dvs_row and R_feed * C_tot < t_drive:
+        if system.source_by_parts and R_feed * C_tot < t_drive:
             self.source_energy = "by_parts"
             why = f"feed time constant {R_feed * C_tot:.3g} s < drive {t_drive:.3g} s: the charge carries the energy"
         else:

@@ -142,10 +142,11 @@ class DeaSystem:
             self.sw = asm.initial_switches()  # the switch vector; a controller runtime drives it in place
             self.port_indices = (asm.branch_index[asm.port.name], asm.node(asm.port.a), asm.node(asm.port.b))
         self.breakdown = scene.breakdown if scene.breakdown.enabled else None
-        # the quadrature Q_dvs of the source energy by parts (docs/ledger.md): a Thevenin or ideal drive, whose
-        # rate is known and whose charge only the port moves (a circuit's port voltage is an unknown, a clearing
-        # removes charge); the plan chooses which estimate of the source energy the ledger reports
-        self.q_dvs_row = ledger and circuit is None and self.breakdown is None
+        # the source energy by parts (docs/ledger.md) for a Thevenin or ideal drive, whose rate is known and whose
+        # charge only the port moves (a circuit's port voltage is an unknown, a clearing removes charge), with
+        # the quadrature Q_dvs unless the drive is constant ([v_s Q] alone); the plan chooses the estimate
+        self.source_by_parts = ledger and circuit is None and self.breakdown is None
+        self.q_dvs_row = self.source_by_parts and scene.drive.waveform != "dc"
         self.ledger_names = LEDGER + (("D_breakdown",) if self.breakdown is not None else
                                       ("Q_dvs",) if self.q_dvs_row else ())
         # the kernel reads dv_s/dt for an ideal source's ledger (its current) and for Q_dvs
@@ -186,15 +187,18 @@ class DeaSystem:
         self.electrode.lam_max = value
 
     # -- prescribed stretch -------------------------------------------------------------------------------
-    def prescribed_stretch(self, t):
-        """(lam_p(t), dlam_p/dt) of a clamp or a prescribed history (piecewise linear)."""
+    def prescribed_stretch(self, t, side: str = "right"):
+        """(lam_p(t), dlam_p/dt) of a clamp or a prescribed history (piecewise linear); at a corner the rate of
+        the piece that starts there (``side = "right"``) or of the piece that ends there (``"left"``: the
+        residual's, as IDA steps onto a corner from the left; the ledger's work integrates it)."""
         t = np.atleast_1d(np.asarray(t, float))
         lam = np.interp(t, self._lam_t, self._lam_s)
         if len(self._lam_t) == 1:
             return lam, 0.0 * t
         slopes = np.diff(self._lam_s) / np.diff(self._lam_t)
-        k = np.clip(np.searchsorted(self._lam_t, t, side="right") - 1, 0, len(slopes) - 1)
-        inside = (t >= self._lam_t[0]) & (t < self._lam_t[-1])
+        k = np.clip(np.searchsorted(self._lam_t, t, side=side) - 1, 0, len(slopes) - 1)
+        inside = ((t >= self._lam_t[0]) & (t < self._lam_t[-1]) if side == "right" else
+                  (t > self._lam_t[0]) & (t <= self._lam_t[-1]))
         return lam, np.where(inside, slopes[k], 0.0)
 
     def breakpoints(self, t_end: float) -> list[float]:
@@ -293,13 +297,13 @@ class DeaSystem:
     # -- f(t, y) ------------------------------------------------------------------------------------------
     def _time_inputs(self, t: float, after: bool = False) -> tuple[float, float, float, float]:
         """(v_s, dv_s/dt, lam_p, dlam_p/dt) at t: the Python-side inputs of the kernel (dv_s/dt only where the
-        ledger reads it). dv_s/dt is the left limit at a corner (IDA steps onto it from the left), or with
-        ``after`` the right limit (the derivative a restart at the corner starts from)."""
+        ledger reads it). The rates are the left limits at a corner (IDA steps onto it from the left), or with
+        ``after`` the right limits (the derivative a restart at the corner starts from)."""
         vs_rate = 0.0
         if self.reads_source_rate:
             vs_rate = self.waveform.rate(math.nextafter(t, math.inf) if after else t)
         if self.prescribed:
-            lam_p, rate = self.prescribed_stretch(t)
+            lam_p, rate = self.prescribed_stretch(t, "right" if after else "left")
             return self.waveform(t), vs_rate, float(lam_p[0]), float(rate[0])
         return self.waveform(t), vs_rate, 0.0, 0.0
 
@@ -362,14 +366,14 @@ class DeaSystem:
         the charge ``Q`` a state and the quadrature ``Q_dvs`` of it against the drive's exact rate: accurate
         where the port current, held by IDA only to a derivative's accuracy, cancels digits. ``Q_dvs`` is not a
         term of the balance and is left out."""
-        if source not in ("power", "by_parts") or (source == "by_parts" and not self.q_dvs_row):
+        if source not in ("power", "by_parts") or (source == "by_parts" and not self.source_by_parts):
             raise ValueError(f"source = {source!r}: 'power', or 'by_parts' for a Thevenin or ideal drive's ledger")
         Y = np.atleast_2d(np.asarray(Y, float))
         D = Y[:, self.sQ] - Y[0, self.sQ]
         out = {k: D[:, i] for i, k in enumerate(self.ledger_names) if k != "Q_dvs"}
         if source == "by_parts":
             vQ = np.array([self.waveform(tk) for tk in np.atleast_1d(t)]) * self.C0 * Y[:, self.sU].sum(axis=1)
-            out["E_source"] = vQ - vQ[0] - D[:, self.ledger_names.index("Q_dvs")]
+            out["E_source"] = vQ - vQ[0] - (D[:, self.ledger_names.index("Q_dvs")] if self.q_dvs_row else 0.0)
         return out
 
     def port_voltage(self, y: np.ndarray):

@@ -316,8 +316,9 @@ def test_random_valid_scenes_close_the_energy_ledger(data):
 
 @pytest.mark.xfail(strict=True, reason=(
     "open (issue 13 item 6, docs/ledger.md): at BDF orders 1-2 (analysis.max_order) the quadratures' local errors, "
-    "each up to their absolute tolerance, add up without the contraction that keeps the states accurate: "
-    "about N_steps x atol (dc at order 1, 33838 steps: 168 rtol). Here 10 of 20 scenes run, 1 stays open (pwl at "
+    "each up to its weight rtol_IDA |q| + atol, add up without the contraction that keeps the states accurate: "
+    "about N_steps x weight (dc at order 1, 34087 steps: 1.08e-15 J against N atol = 1.09e-15 J, 168 rtol). "
+    "Here 10 of 20 scenes run, 1 stays open (a prescribed ramp, pwl drive, at "
     "order 1: 271 rtol); of 20 scenes drawn at every order 6 stay open, all at orders 1-2 (5 at order 1: 168-421 "
     "rtol, a sine at order 2: 496 rtol), none at orders 3-5"))
 @settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])  # no shrinking: the limit is known
