@@ -331,9 +331,16 @@ class DeaSystem:
     def residual_function(self):
         """:meth:`residual` as a closure over its constants: IDA calls it ~10^3-10^4 times per run and every
         attribute look-up is ~5 % of a call."""
-        if self.prescribed or self.reads_source_rate or self.circuit is not None:
+        if self.prescribed or self.circuit is not None:
             return self.residual
         res_k, mass, P, B, vs, el = kernel.residual, self.mass, self._P, self._B, self.waveform, self.electrode
+        if self.reads_source_rate:  # the ledger's dv_s/dt (_time_inputs)
+            rate = vs.rate
+
+            def residual_with_rate(t, y, yp, res):
+                res_k(t, y, yp, mass, vs(t), rate(t), 0.0, 0.0, el.lam_max, P, B, res)
+
+            return residual_with_rate
 
         def residual(t, y, yp, res):
             res_k(t, y, yp, mass, vs(t), 0.0, 0.0, 0.0, el.lam_max, P, B, res)
