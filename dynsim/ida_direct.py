@@ -645,7 +645,6 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
         raise ValueError(f"the compiled IDA path cannot run this system: {verdict.reason}")
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
-    mass = system.mass
     stepping = output_times is None or system.needs_step_hook
     n_edges = S._refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes,
                                   compiled=True)
@@ -676,7 +675,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
             stats["integration_intervals"] += 1
             if a > 0.0:
                 stats["restarts"] += 1
-                yp = system.rhs(a, y) * mass  # consistent derivative after the corner (solve.integrate)
+                yp = system.consistent_derivative(a, y)  # after the corner, the algebraic states' rates too
             inside = np.zeros(0) if outs is None else S._inside(outs, a, b, t_end)
             solver.start(a, y, yp)
             solver._check(solver.lib.IDASetStopTime(solver.mem, b), "IDASetStopTime")

@@ -493,7 +493,6 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     """
     policy = dict(event_policy or {})
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
-    mass = system.mass
     stepping = output_times is None or system.needs_step_hook
 
     n_edges = _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes,
@@ -548,7 +547,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         stats["integration_intervals"] += 1
         if a > 0.0:
             stats["restarts"] += 1
-            yp = system.rhs(a, y) * mass  # consistent derivative after the corner
+            yp = system.consistent_derivative(a, y)  # after the corner, the algebraic states' rates too
         inside = np.zeros(0) if outs is None else _inside(outs, a, b, t_end)
         try:
             if stepping:

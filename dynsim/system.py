@@ -264,10 +264,10 @@ class DeaSystem:
             return yp
         h = 1e-7 * self.scene.analysis.t_end_s
         g_t = (self.rhs(t + h, y)[alg] - f[alg]) / h
-        J = self.jacobian_dense(t, y)
+        J = self.jacobian_rows(t, y, alg)  # the algebraic rows only: n x n at N = 4096 would be 134 MB
         diff = np.nonzero(self.mass)[0]
         try:
-            yp[alg] = np.linalg.solve(J[np.ix_(alg, alg)], -(g_t + J[np.ix_(alg, diff)] @ yp[diff]))
+            yp[alg] = np.linalg.solve(J[:, alg], -(g_t + J[:, diff] @ yp[diff]))
         except np.linalg.LinAlgError:
             pass  # a singular algebraic block (at a fold): IDA starts from y'_a = 0
         return yp
@@ -436,14 +436,23 @@ class DeaSystem:
 
     def jacobian_dense(self, t: float, y: np.ndarray) -> np.ndarray:
         """df/dy as a dense matrix (for tests and small systems)."""
-        J = np.zeros((self.n, self.n))
-        np.add.at(J, (self.pat_rows, self.pat_cols), self.jac_values(t, y))
+        return self.jacobian_rows(t, y, np.arange(self.n))
+
+    def jacobian_rows(self, t: float, y: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The rows ``rows`` of df/dy, dense: a (len(rows), n) array (never n x n for a few rows)."""
+        where = np.full(self.n, -1, dtype=np.intp)
+        where[rows] = np.arange(len(rows))
+        J = np.zeros((len(rows), self.n))
+        r = where[self.pat_rows]
+        mine = r >= 0
+        np.add.at(J, (r[mine], self.pat_cols[mine]), self.jac_values(t, y)[mine])
         if self.circuit is not None:
             c = self.circuit
             vals = np.zeros(len(c.pat_rows))
             mna.jacobian(y, c.source_values(t), self.sw, c.E, c.par, c.gmem, c.gamma_flat, vals)
             keep = (c.pat_rows >= 0) & (c.pat_cols >= 0)
-            np.add.at(J, (c.pat_rows[keep], c.pat_cols[keep]), vals[keep])
+            keep[keep] = where[c.pat_rows[keep]] >= 0
+            np.add.at(J, (where[c.pat_rows[keep]], c.pat_cols[keep]), vals[keep])
         return J
 
     # -- events -------------------------------------------------------------------------------------------
