@@ -600,7 +600,8 @@ def make_plan(scene: Scene) -> Plan:
     decisions.append(Decision("energy ledger", "on" if ledger else "off",
                               "scene analysis.ledger" if not auto else
                               "not needed by the outputs (analysis.fidelity = 'scene' keeps analysis.ledger)"))
-    n_states = N + len(scene.elastomer.branches) - len(relaxed_idx) + 2 + (6 if ledger else 0)
+    # the ledger: six terms and Q_dvs (or D_breakdown)
+    n_states = N + len(scene.elastomer.branches) - len(relaxed_idx) + 2 + (7 if ledger else 0)
     if a.linear_solver != "auto":
         storage, why = a.linear_solver, "scene analysis.linear_solver"
     elif n_states <= DENSE_MAX_STATES:
