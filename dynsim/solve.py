@@ -199,19 +199,30 @@ def breakpoint_count(system: DeaSystem, t_end: float) -> tuple[int, str, object]
     return sum(counts.values()), key, value
 
 
+#: Above this many states the scikit-sundae band path gives IDA no ``jacfn``: scikit-sundae hands a ``jacfn``
+#: a dense n x n array even on the band path (8 n**2 bytes: 32 MiB here, 2 GiB at N = 16384), so IDA forms
+#: the band itself by difference quotients (2 band + 2 residuals per Jacobian), in O(n band) memory. The
+#: compiled path writes the analytic band at every size; below this the reference path does too, and the two
+#: trajectories are the same to the bit (tests/test_ida_direct.py).
+SCIKIT_ANALYTIC_BAND_MAX_STATES = 2048
+
+
 def newton_matrix_bytes(n: int, storage: str, band: int, compiled: bool) -> float:
     """Bytes of the Newton matrix of an ``n``-state system with half-bandwidth ``band`` on a solve path.
 
     scikit-sundae (``compiled`` False) hands ``jacfn`` a dense n x n array on every path, band included
     (measured: the whole array is resident after the first Jacobian; the dense path adds its
-    SUNDenseMatrix: 2 x 8 n**2). The compiled path (:mod:`dynsim.ida_direct`) writes SUNDIALS' own matrix:
-    8 n**2 dense; on the band path a SUNBandMatrix of n columns of ``smu + ml + 1`` entries (its LU needs the
-    upper bandwidth ``smu = mu + ml``) plus a pointer per column, O(n band), and no n x n buffer at all."""
+    SUNDenseMatrix: 2 x 8 n**2); above :data:`SCIKIT_ANALYTIC_BAND_MAX_STATES` its band path has no ``jacfn``
+    and no such array. The compiled path (:mod:`dynsim.ida_direct`) writes SUNDIALS' own matrix: 8 n**2
+    dense; on the band path a SUNBandMatrix of n columns of ``smu + ml + 1`` entries (its LU needs the upper
+    bandwidth ``smu = mu + ml``) plus a pointer per column, O(n band), and no n x n buffer at all."""
     band_bytes = 8.0 * n * (min(n - 1, 2 * band) + band + 2) if storage == "band" else 0.0
     dense_bytes = 8.0 * n * n
     if compiled:
         return dense_bytes if storage == "dense" else band_bytes
-    return 2.0 * dense_bytes if storage == "dense" else dense_bytes + band_bytes
+    if storage == "band":
+        return band_bytes + (dense_bytes if n <= SCIKIT_ANALYTIC_BAND_MAX_STATES else 0.0)
+    return 2.0 * dense_bytes
 
 
 def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool = False) -> dict[str, float]:
@@ -224,13 +235,10 @@ def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool =
 
 
 def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_bytes: float,
-                 keys: dict[str, tuple[str, object]], compiled: bool = False,
-                 why_not_compiled=None) -> dict[str, float]:
+                 keys: dict[str, tuple[str, object]], compiled: bool = False) -> dict[str, float]:
     """Refuse (SceneError) a run whose estimated memory exceeds ``limit_bytes``, naming the key of the largest
     item (``keys``: 'outputs' and 'edges' -> (key, value); rows that are mostly the ``edges`` restart edges name
-    the edges' key); return the estimate. ``why_not_compiled``: a function giving the reason the compiled
-    path does not run the system (said when scikit-sundae's dense buffer on the band path is what is too
-    large)."""
+    the edges' key); return the estimate."""
     est = memory_estimate(system, storage, rows, compiled)
     total = sum(est.values())
     if total > limit_bytes:
@@ -239,22 +247,15 @@ def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_b
             item = "edges"
         key, value = {"jacobian": ("analysis.segments", system.N), **keys}[item]
         parts = ", ".join(f"{k} {v / 2**30:.3g} GiB" for k, v in est.items())
-        note = ""
-        if item == "jacobian" and storage == "band" and not compiled:
-            why = why_not_compiled() if why_not_compiled is not None else "unknown"
-            note = ("; scikit-sundae hands its Jacobian callback a dense n x n array even on the band path; the "
-                    "compiled IDA path stores only the band, " +
-                    (f"but does not cover this scene ({why})" if why
-                     else "and runs this scene with solver = 'auto' (the default)"))
         raise SceneError(key, value, f"a size whose estimated memory fits analysis.memory_limit_bytes = "
                                      f"{limit_bytes:.4g} (estimated {total / 2**30:.3g} GiB: {parts}; {rows} rows of "
-                                     f"{system.n} states, {edges} restart edges{note}); make it smaller or raise "
+                                     f"{system.n} states, {edges} restart edges); make it smaller or raise "
                                      f"analysis.memory_limit_bytes")
     return est
 
 
 def _refuse_oversized(system: DeaSystem, t_end: float, storage: str, max_outputs: int, output_times,
-                      limit_bytes: float, compiled: bool = False, why_not_compiled=None) -> int:
+                      limit_bytes: float, compiled: bool = False) -> int:
     """Before anything is allocated: refuse more restart edges than a run can take (bounded by
     :func:`breakpoint_count` first, then counted one by one from the lazy stream, never listed) and a run
     whose estimated memory on its path (``compiled``: :mod:`dynsim.ida_direct`, else scikit-sundae) exceeds
@@ -268,7 +269,7 @@ def _refuse_oversized(system: DeaSystem, t_end: float, storage: str, max_outputs
     requested = max_outputs if output_times is None else len(output_times)
     rows_key = ("analysis.output_points", max_outputs) if output_times is None else ("output_times", f"{requested} times")
     check_memory(system, storage, requested + n_edges, n_edges - 2, limit_bytes,
-                 {"outputs": rows_key, "edges": (edge_key, edge_value)}, compiled, why_not_compiled)
+                 {"outputs": rows_key, "edges": (edge_key, edge_value)}, compiled)
     return n_edges
 
 
@@ -495,8 +496,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     names, g, dirs = system.event_functions(pull_in_stretch, {k for k, v in policy.items() if v == "off"})
     stepping = output_times is None or system.needs_step_hook
 
-    n_edges = _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes,
-                                why_not_compiled=lambda: _why_not_compiled(system, policy, pull_in_stretch))
+    n_edges = _refuse_oversized(system, t_end, storage, max_outputs, output_times, memory_limit_bytes)
     outs = None if output_times is None else _output_times(output_times, t_end)
 
     residual = system.residual_function()
@@ -509,6 +509,8 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         residual(t, y, yp, res)
 
     jacfn, extra = _jacfn_factory(system, storage)
+    if storage == "band" and system.n > SCIKIT_ANALYTIC_BAND_MAX_STATES:
+        jacfn = None  # IDA's own difference-quotient band: no n x n array (SCIKIT_ANALYTIC_BAND_MAX_STATES)
     window = budget_window(t_end, max_outputs)
     # IDA fails when max_num_steps steps have not reached the next output: one more is "more than the budget"
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=max_num_steps + 1,
@@ -690,13 +692,6 @@ def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: 
 
 
 # -- failures -------------------------------------------------------------------------------------------
-def _why_not_compiled(system: DeaSystem, policy: dict, pull_in_stretch: float | None) -> str:
-    """Why the compiled path cannot run this system (:func:`dynsim.ida_direct.available_for`); empty if it can."""
-    from . import ida_direct  # lazy: ida_direct imports this module
-
-    return ida_direct.available_for(system, policy, pull_in_stretch).reason
-
-
 def _drive_hint(system: DeaSystem, window: tuple) -> str:
     """A hint naming the drive when its voltage is not finite at the failure: at the times in ``window``,
     across the span they cover, at the start and at the breakpoints."""

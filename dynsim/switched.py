@@ -86,8 +86,7 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
         raise ValueError("switched systems (a drive circuit, breakdown channels) are solved with dense storage")
     # before anything is allocated (the switching rows are not known in advance: the estimate is a floor)
     _refuse_oversized(system, t_end, storage, max_outputs, output_times,
-                      DEFAULT_MEMORY_LIMIT_BYTES if memory_limit_bytes is None else memory_limit_bytes,
-                      why_not_compiled=lambda: "a drive circuit or soft breakdown switches: it runs on dynsim.switched")
+                      DEFAULT_MEMORY_LIMIT_BYTES if memory_limit_bytes is None else memory_limit_bytes)
     asm = system.circuit
     rt = None
     if asm is not None:

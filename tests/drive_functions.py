@@ -6,3 +6,8 @@ import math
 def neg_inf_after(t: float) -> float:
     """1 kV until 3 ms, then -inf: a user function that breaks during a run [V]."""
     return 1000.0 if t < 3e-3 else -math.inf
+
+
+def vhb_sine(t: float) -> float:
+    """vhb_sine's 1.5 kV sine at 50 Hz in Waveform's own expression [V] (the scene's drive.bias_V is added)."""
+    return 1500.0 * math.sin(2.0 * math.pi * 50.0 * t)

@@ -210,9 +210,9 @@ def test_unmapped_ida_flag_is_translated():
 
 # -- memory (issue 13 item 3) -----------------------------------------------------------------------------
 @pytest.mark.parametrize("changes, solver, key", [
-    # scikit-sundae's dense n x n Jacobian buffer (74.5 GiB) on the band path
-    ({"analysis": {"segments": 100000}}, "scikit", "analysis.segments"),
-    # the compiled path stores only the band (0.01 GiB): what is too large are 1000 rows of 1e5 states
+    # neither path stores an n x n matrix on the band path (it would be 74.5 GiB): what is too large are
+    # 1000 rows of 1e5 states
+    ({"analysis": {"segments": 100000}}, "scikit", "analysis.output_points"),
     ({"analysis": {"segments": 100000}}, "compiled", "analysis.output_points"),
     ({"analysis": {"output_points": 10**7}}, None, "analysis.output_points"),
     ({"drive": {"waveform": "square", "frequency_Hz": 1e9}, "analysis": {"t_end_s": 1.0}}, None, "drive.frequency_Hz"),
@@ -227,19 +227,35 @@ def test_oversized_runs_are_refused_fast_naming_the_key(changes, solver, key):
     assert time.perf_counter() - t0 < 20.0
     assert err.value.key == key
     assert "memory_limit_bytes" in str(err.value) or "restart edges" in str(err.value)
-    if key == "analysis.segments":  # the way out is named
-        assert "compiled IDA path stores only the band" in str(err.value)
 
 
-def test_a_band_scene_off_the_compiled_path_is_refused_for_the_dense_buffer_saying_why():
-    """A user drive function has no compiled twin: its band scene runs on scikit-sundae, whose dense n x n
-    buffer is estimated and named, with the reason the compiled path does not cover it."""
-    sc = builtin.load("vhb_step").replace(analysis={"segments": 30000},
-                                           drive={"waveform": "function", "function": "math:sin"})
-    with pytest.raises(SceneError) as err:
-        Simulation(sc).run()
-    assert err.value.key == "analysis.segments"
-    assert "does not cover this scene (drive.waveform = 'function' has no compiled twin)" in str(err.value)
+def test_a_large_band_scene_off_the_compiled_path_holds_no_dense_matrix():
+    """A user drive function has no compiled twin, so its band scene runs on scikit-sundae, which hands a
+    Jacobian callback a dense n x n array: above SCIKIT_ANALYTIC_BAND_MAX_STATES IDA forms the band itself
+    (difference quotients). Its peak traced memory stays far below one n x n array, and it follows the
+    compiled path on the same drive as a sine to the tolerance's scale."""
+    import sys
+    import tracemalloc
+
+    from dynsim.solve import SCIKIT_ANALYTIC_BAND_MAX_STATES
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    N = 2 * SCIKIT_ANALYTIC_BAND_MAX_STATES
+    base = builtin.load("vhb_sine").replace(analysis={"segments": N, "t_end_s": 2e-3, "output_points": 21,
+                                                      "output_grid": "uniform", "ledger": False})
+    sc = base.replace(drive={"waveform": "function", "function": "drive_functions:vhb_sine"})
+    sim = Simulation(sc)
+    n = sim.system.n
+    assert sim.plan.storage == "band" and n > SCIKIT_ANALYTIC_BAND_MAX_STATES
+    tracemalloc.start()
+    r = sim.run()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 0.25 * 8.0 * n * n, peak  # the rows (2 x 21 x n x 8 B) and the band, no n x n array
+    ref = Simulation(base).run(solver="compiled")  # the analytic band, the same drive as a compiled sine
+    for name in ("stretch", "charge_C"):
+        swing = np.ptp(ref[name])
+        assert np.max(np.abs(r[name] - ref[name])) < 1e-4 * swing, name
 
 
 def test_quasistatic_points_are_refused_above_the_limit():
