@@ -336,3 +336,28 @@ def test_quasi_static_example_drops_inertia_line_and_branches_within_its_stated_
     assert c["stretch_error_auto"] <= c["stated_stretch_error"] <= PESSIMISM * c["stretch_error_auto"]
     assert c["current_error_auto"] <= c["stated_current_error"] <= PESSIMISM * c["current_error_auto"]
     assert c["steps_auto"] * 4 < c["steps_scene"]  # the ringing inertia resolves
+
+
+def test_line_stretch_estimate_on_a_switched_on_inertial_film_falls_with_n():
+    """The benchmark scene (bias switched on from rest, inertial film, 1 MOhm/sq): the line's stretch error
+    falls with N (second order), and the estimate stays above the measured error by less than 30x. Before,
+    the exact line's w (RC)^2 / 45 term was charged to the ladder too, a floor at 1e-3 of the swing that
+    warned every N up to 4096 (measured 5.9e-6 at N = 64, 9e-8 at 512)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+    from reference import reference_scene
+
+    def run(N):
+        sc = reference_scene(N, rtol=1e-8).replace(analysis={"output_points": 1001, "output_grid": "uniform",
+                                                              "t_end_s": 0.02})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return Simulation(sc).run()
+
+    ref = run(1024)
+    for N in (16, 64):
+        measured = np.max(np.abs(run(N)["stretch"] - ref["stretch"])) / np.ptp(ref["stretch"])
+        line = next(d for d in make_plan(reference_scene(N)).decisions if d.what == "electrode line")
+        assert measured <= 1.5 * line.stretch_error <= 45.0 * measured, (N, measured, line.stretch_error)
