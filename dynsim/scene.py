@@ -517,6 +517,20 @@ def _increasing(key: str, values: list, allow_empty: bool = False) -> list[float
     return out
 
 
+#: Corners of a history closer than this fraction of the run's time scale are one instant at double precision
+#: (IDA cannot stop at both; their slopes overflow).
+TIME_RESOLUTION = 1e-12
+
+
+def _resolvable(key: str, times: list[float], t_end: float) -> None:
+    """Refuse corners (and a first positive corner after t = 0) closer than the time resolution."""
+    res = TIME_RESOLUTION * max(t_end, max(abs(t) for t in times))
+    pts = ([0.0] if times[0] > 0.0 else []) + list(times)
+    if any(b - a < res for a, b in zip(pts, pts[1:])):
+        raise SceneError(key, times, f"times at least {res:.3g} s apart, t = 0 included "
+                                     f"({TIME_RESOLUTION:g} of the larger of analysis.t_end_s and the last time)")
+
+
 def _check_consistency(s: Scene) -> None:
     """Cross-field checks: the ranges that depend on other keys."""
     mode = MODES[s.device.mode]
@@ -536,6 +550,7 @@ def _check_consistency(s: Scene) -> None:
         within_lock("load.stretch", s.load.stretch)
     if s.load.kind == "prescribed":
         times = _increasing("load.times_s", s.load.times_s)
+        _resolvable("load.times_s", times, s.analysis.t_end_s)
         if len(s.load.stretches) != len(times):
             raise SceneError("load.stretches", s.load.stretches, f"a list of {len(times)} stretches, one per time")
         for i, lam in enumerate(s.load.stretches):
@@ -551,6 +566,7 @@ def _check_consistency(s: Scene) -> None:
     d = s.drive
     if d.waveform == "pwl":
         times = _increasing("drive.times_s", d.times_s)
+        _resolvable("drive.times_s", times, s.analysis.t_end_s)
         if len(d.voltages_V) != len(times):
             raise SceneError("drive.voltages_V", d.voltages_V, f"a list of {len(times)} voltages, one per time")
         for i, v in enumerate(d.voltages_V):

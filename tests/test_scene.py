@@ -184,3 +184,20 @@ def test_replace_of_a_selection_drops_the_keys_it_no_longer_reads_but_a_stated_s
     with pytest.raises(SceneError) as err:
         Scene.from_dict({**step.to_dict(), "drive": {**step.to_dict()["drive"], "waveform": "dc"}})
     assert err.value.key == "drive.start_s" and "drive.waveform = 'step'" in str(err.value)
+
+
+@pytest.mark.parametrize("section, times", [
+    ("load", [5e-324, 1e-3]),  # a corner a denormal after t = 0 (found by the fuzzer: IDA's tstop fails)
+    ("load", [0.0, 1e-3, 1e-3 + 1e-17]),
+    ("drive", [0.0, 2e-3, 2e-3 + 1e-17]),
+])
+def test_history_corners_closer_than_the_time_resolution_are_refused(section, times):
+    """Corners one rounding apart are one instant: refused, naming the key, not a SolverError mid-run."""
+    data = {"analysis": {"t_end_s": 0.01}}
+    if section == "load":
+        data["load"] = {"kind": "prescribed", "times_s": times, "stretches": [1.0 + 0.1 * k for k in range(len(times))]}
+    else:
+        data["drive"] = {"waveform": "pwl", "times_s": times, "voltages_V": [100.0 * k for k in range(len(times))]}
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict(data)
+    assert err.value.key == f"{section}.times_s" and "apart" in str(err.value)
