@@ -316,14 +316,26 @@ def test_random_valid_scenes_close_the_energy_ledger(data):
     _ledger_closes(data)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open (issue 13 item 6, docs/ledger.md): at BDF orders 1-2 (analysis.max_order) the quadratures' local errors, "
-    "each up to its weight rtol_IDA |q| + atol, add up without the contraction that keeps the states accurate: "
-    "about N_steps x weight (dc at order 1, 34087 steps: 1.08e-15 J against N atol = 1.09e-15 J, 168 rtol). "
-    "Here 10 of 20 scenes run, 1 stays open (a prescribed ramp, pwl drive, at "
-    "order 1: 271 rtol); of 20 scenes drawn at every order 6 stay open, all at orders 1-2 (5 at order 1: 168-421 "
-    "rtol, a sine at order 2: 496 rtol), none at orders 3-5"))
-@settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])  # no shrinking: the limit is known
-@given(_at_orders([1, 2]))
-def test_random_valid_scenes_close_the_energy_ledger_at_low_orders(data):
-    _ledger_closes(data)
+_ORDER_1_SCENE = {  # drawn by tests/fuzz_report.py --seed 1: a current-limited dc charge on a spring-loaded film
+    "device": {"mode": "equibiaxial", "layers": 9, "layer_thickness_m": 0.001, "length_m": 0.0035, "width_m": 0.028},
+    "elastomer": {"shear_modulus_Pa": 977237.0, "relative_permittivity": 6.56, "density_kg_per_m3": 1311.0},
+    "electrodes": {"sheet_resistance_ohm_per_sq": 1.0, "capacitance_factor": 0.3},
+    "drive": {"waveform": "dc", "amplitude_V": 0.47, "series_resistance_ohm": 0.0, "current_limit_A": 1e-05},
+    "load": {"kind": "force", "spring_rest_stretch": 1.2, "mass_kg": 1e-06},
+    "membrane": {"inertia": False},
+    "analysis": {"t_end_s": 1e-4, "segments": 1, "rtol": 1e-07, "output_points": 2}}
+
+
+@pytest.mark.parametrize("order", [
+    pytest.param(1, marks=pytest.mark.xfail(strict=True, reason=(
+        "open (issue 13 item 6, docs/ledger.md): at BDF order 1 (analysis.max_order) the quadratures' local "
+        "errors, each up to its weight rtol_IDA |q| + atol, add up without the contraction that keeps the states "
+        "accurate: here 169 rtol in 15,907 steps; tests/fuzz_report.py --scenes 100 --seed 1 finds 11 such "
+        "scenes, all at order 1"))),
+    2, 3, 5])
+def test_the_ledger_closes_at_every_bdf_order(order):
+    """The same scene at BDF orders 1, 2, 3 and 5: the ledger within 100 rtol (orders 2-5: 2e-6 rtol)."""
+    data = {**_ORDER_1_SCENE, "analysis": {**_ORDER_1_SCENE["analysis"], "max_order": order}}
+    scene = Scene.from_dict(data)
+    _, _, ledger = _run(scene)
+    assert ledger["relative_residual"] < 100.0 * scene.analysis.rtol, ledger
