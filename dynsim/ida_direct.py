@@ -239,7 +239,7 @@ def available() -> Verdict:
 
 
 def available_for(system, event_policy: dict | None = None, pull_in_stretch: float | None = None) -> Verdict:
-    """Whether :func:`integrate_direct` can run ``system`` with these events; the reason when it cannot (the
+    """Whether :func:`integrate` can run ``system`` with these events; the reason when it cannot (the
     caller then uses scikit-sundae)."""
     lib = available()
     if not lib:

@@ -154,7 +154,7 @@ class DeaSystem:
         self.reads_source_rate = ledger and (self.ideal_source or self.q_dvs_row)
         self.sQ = lay.add("energy", "J", True, len(self.ledger_names)) if ledger else slice(0, 0)
         # the breakdown channels' energy and charge quadratures per segment (MODEL.md section 8), after the
-        # ledger: the ledger's Newton entries (solve._ledger_newton_entries) cover every row from the ledger on
+        # ledger: the ledger's Newton entries (kernel.ledger_newton_entries) cover every row from the ledger on
         self.sB = slice(lay.size, lay.size)
         if self.breakdown is not None:
             start = lay.size
