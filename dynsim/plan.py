@@ -609,6 +609,7 @@ def make_plan(scene: Scene) -> Plan:
     else:
         storage, why = "band", f"{n_states} states: banded line + mechanics, off-band coupling dropped"
     decisions.append(Decision("Jacobian", storage, why))
+    decisions.append(_bdf_order(a.max_order))
 
     events = {"pull_in": scene.events.pull_in, "gent_lock": scene.events.gent_lock,
               "percolation_loss": scene.events.percolation_loss}
@@ -628,6 +629,20 @@ def make_plan(scene: Scene) -> Plan:
                 d.error, d.meets = None, ""
     return Plan(N, lumped, inertia, ledger, storage, events, pull_in, swing, decisions=decisions,
                 fidelity=fidelity, target=target, scene=built)
+
+
+def _bdf_order(max_order: int) -> Decision:
+    """The integrator's order: the scene's ``analysis.max_order``, warned at 1. Backward Euler's global error
+    does not follow rtol: IDA holds each step's local error to the tolerance and BDF1 takes steps of
+    ``h ~ rtol**1/2``, so the error the steps add up grows as ``rtol**-1/2`` relative to rtol, in the states and
+    in the ledger alike (measured in docs/ledger.md, "BDF order 1"; tests/test_properties.py)."""
+    if max_order >= 2:
+        return Decision("BDF order", f"up to {max_order}", "scene analysis.max_order")
+    why = ("backward Euler: the states' global error grows as rtol**-1/2 relative to rtol, and the ledger's "
+           "residual with it (a damped 1 kHz sine: stretch 20, 69, 220 rtol off, ledger 31, 107, 340 rtol at "
+           "rtol 1e-4, 1e-5, 1e-6, in 10-22 x the steps of order 2); orders 2-5 hold them to a few rtol")
+    warnings.warn(FidelityWarning(f"analysis.max_order = 1 (valid 1-5): {why}"), stacklevel=3)
+    return Decision("BDF order", "1", "scene analysis.max_order; " + why, meets="analysis.max_order >= 2")
 
 
 def _without_branches(scene: Scene, drop: list[int]) -> Scene:

@@ -67,3 +67,46 @@ def test_the_residual_closes_at_rtol_and_falls_with_it():
     for rt, r in res.items():
         assert r < rt, res
     assert res[1e-7] < 1e-2 * res[1e-4], res
+
+
+# -- BDF order 1 (docs/ledger.md, "BDF order 1") ---------------------------------------------------------------
+ORDER_1_TIMES = np.linspace(0.0, 3e-3, 601)
+ORDER_1_FILM = _film(drive={"waveform": "sine", "amplitude_V": 500.0, "bias_V": 500.0, "frequency_Hz": 1e3},
+                     membrane={"damping_Pa_s": 5.0}, analysis={"t_end_s": 3e-3})
+
+
+def _order_run(order: int, rtol: float):
+    import warnings
+
+    from dynsim.fidelity import FidelityWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = Simulation(ORDER_1_FILM.replace(analysis={"max_order": order, "rtol": rtol}))
+    warned = any(isinstance(w.message, FidelityWarning) and "analysis.max_order = 1" in str(w.message)
+                 for w in caught)
+    return sim.run(output_times=ORDER_1_TIMES), warned
+
+
+def test_at_bdf_order_1_the_ledger_is_as_accurate_as_the_states():
+    """Backward Euler's global error does not follow rtol (its steps are h ~ rtol**1/2): at order 1 the stretch
+    and the ledger are both many rtol off, by about as much (measured 20 and 31 rtol at 1e-4, 220 and 340 at
+    1e-6), and both grow as rtol**-1/2 (x 10 over two decades); the plan warns. At order 2 both are within a few
+    rtol (measured 0.9-5.4), and it does not warn."""
+    ref, _ = _order_run(5, 1e-10)
+
+    def errors(order, rtol):
+        r, warned = _order_run(order, rtol)
+        stretch = float(np.max(np.abs(r["stretch"] - ref["stretch"])) / np.ptp(ref["stretch"])) / rtol
+        return stretch, r.ledger()["relative_residual"] / rtol, warned
+
+    s4, l4, w4 = errors(1, 1e-4)
+    s6, l6, w6 = errors(1, 1e-6)
+    assert w4 and w6
+    for s, led in ((s4, l4), (s6, l6)):
+        assert s > 10.0 and led > 10.0, (s, led)
+        assert 1 / 3 < led / s < 3.0, (s, led)  # the ledger tracks the states' error
+    assert 5.0 < s6 / s4 < 20.0 and 5.0 < l6 / l4 < 20.0, (s4, s6, l4, l6)  # rtol**-1/2: 10 over two decades
+    s2, l2, w2 = errors(2, 1e-6)
+    assert not w2
+    assert s2 < 10.0 and l2 < 10.0, (s2, l2)

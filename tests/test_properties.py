@@ -328,10 +328,10 @@ _ORDER_1_SCENE = {  # drawn by tests/fuzz_report.py --seed 1: a current-limited 
 
 @pytest.mark.parametrize("order", [
     pytest.param(1, marks=pytest.mark.xfail(strict=True, reason=(
-        "open (issue 13 item 6, docs/ledger.md): at BDF order 1 (analysis.max_order) the quadratures' local "
-        "errors, each up to its weight rtol_IDA |q| + atol, add up without the contraction that keeps the states "
-        "accurate: here 169 rtol in 15,907 steps; tests/fuzz_report.py --scenes 100 --seed 1 finds 11 such "
-        "scenes, all at order 1"))),
+        "open (issue 13 item 6, docs/ledger.md, 'BDF order 1'): this current-limited charge is a ramp that "
+        "backward Euler follows exactly, but its dissipation's linear integrand is integrated as sum h_n P_n, an "
+        "error of one sign per step that nothing contracts: 169 rtol in 15,907 steps (where the states are not "
+        "exact at order 1 the ledger tracks their error: test_ledger_accuracy.py)"))),
     2, 3, 5])
 def test_the_ledger_closes_at_every_bdf_order(order):
     """The same scene at BDF orders 1, 2, 3 and 5: the ledger within 100 rtol (orders 2-5: 2e-6 rtol)."""
