@@ -310,9 +310,11 @@ def _ledger_closes(data) -> None:
 
 
 @settings(PROPERTY_SETTINGS, phases=[Phase.explicit, Phase.generate])
-@given(_at_orders([3, 4, 5]))
+@given(_at_orders([2, 3, 4, 5]))
 def test_random_valid_scenes_close_the_energy_ledger(data):
-    """Within 100 x rtol at BDF orders 3-5 (docs/ledger.md; the plan's estimate of the source energy)."""
+    """Within 100 x rtol at BDF orders 2-5 (docs/ledger.md; the plan's estimate of the source energy). Order 1
+    is warned by the plan: backward Euler's states miss rtol too, and the ledger tracks them
+    (test_ledger_accuracy.py::test_at_bdf_order_1_the_ledger_is_as_accurate_as_the_states)."""
     _ledger_closes(data)
 
 
