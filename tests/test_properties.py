@@ -328,16 +328,35 @@ _ORDER_1_SCENE = {  # drawn by tests/fuzz_report.py --seed 1: a current-limited 
     "analysis": {"t_end_s": 1e-4, "segments": 1, "rtol": 1e-07, "output_points": 2}}
 
 
-@pytest.mark.parametrize("order", [
-    pytest.param(1, marks=pytest.mark.xfail(strict=True, reason=(
-        "open (issue 13 item 6, docs/ledger.md, 'BDF order 1'): this current-limited charge is a ramp that "
-        "backward Euler follows exactly, but its dissipation's linear integrand is integrated as sum h_n P_n, an "
-        "error of one sign per step that nothing contracts: 169 rtol in 15,907 steps (where the states are not "
-        "exact at order 1 the ledger tracks their error: test_ledger_accuracy.py)"))),
-    2, 3, 5])
+@pytest.mark.parametrize("order", [2, 3, 5])
 def test_the_ledger_closes_at_every_bdf_order(order):
-    """The same scene at BDF orders 1, 2, 3 and 5: the ledger within 100 rtol (orders 2-5: 2e-6 rtol)."""
+    """The same scene at BDF orders 2, 3 and 5: the ledger within 100 rtol (measured: 2e-6 rtol)."""
     data = {**_ORDER_1_SCENE, "analysis": {**_ORDER_1_SCENE["analysis"], "max_order": order}}
     scene = Scene.from_dict(data)
     _, _, ledger = _run(scene)
     assert ledger["relative_residual"] < 100.0 * scene.analysis.rtol, ledger
+
+
+def test_at_bdf_order_1_the_ledger_residual_is_backward_eulers_numerical_dissipation():
+    """At order 1 (warned by the plan) the same scene's ledger does not close at 100 rtol for every rtol (169
+    rtol at 1e-7), although backward Euler follows this charge ramp exactly: what it shows is the method's own
+    energy error. Backward Euler's dissipation integrates ``(v_s - v_n) i0`` as ``sum h_n P_n``, so the
+    residual is ``sum v_n dQ_n - dE_electrostatic`` over the accepted steps (``sum dQ_n**2 / 2C``), the closed
+    form checked here on a grid that keeps every step (measured: to 8e-6 at rtol 1e-6)."""
+    import warnings
+
+    from dynsim.fidelity import FidelityWarning
+
+    data = {**_ORDER_1_SCENE, "analysis": {**_ORDER_1_SCENE["analysis"], "max_order": 1, "rtol": 1e-6,
+                                           "output_points": 100_000}}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = Simulation(Scene.from_dict(data))
+    assert any(isinstance(w.message, FidelityWarning) and "max_order = 1" in str(w.message) for w in caught)
+    r = sim.run()
+    assert len(r.t) == r.stats["steps"] + 1  # every accepted step is a row
+    ledger = r.ledger()
+    Q, v, E = r["charge_C"], r["terminal_voltage_V"], r["electrostatic_energy_J"]
+    dissipation = float(np.sum(v[1:] * np.diff(Q)) - (E[-1] - E[0]) - ledger["electrode_dissipation_J"])
+    assert dissipation > 0.0
+    assert ledger["residual_J"] == pytest.approx(dissipation, rel=0.02), (ledger, dissipation)
