@@ -164,8 +164,6 @@ def _cmd_keys(section: str | None, markdown: bool = False) -> int:
 def _guarded(args, action, failure: str):
     """Load the scene and run ``action(scene, source)``: status 2 on a bad scene or argument (nothing
     written), 1 on a failed run, else 0 with the scene and the action's result."""
-    from .analysis.crosscheck import NgspiceCostError
-
     try:
         scene, source = builtin.load_source(args.scene)
         if getattr(args, "no_plots", False):
@@ -175,14 +173,22 @@ def _guarded(args, action, failure: str):
         print(f"dynsim: bad scene {args.scene}: {exc}", file=sys.stderr)
     except ArgumentError as exc:
         print(f"dynsim: {exc}", file=sys.stderr)
-    except NgspiceCostError as exc:  # refused before ngspice started: the argument is what to change
-        err = ArgumentError("--timeout", args.timeout, f"at least ngspice's estimated time, {exc.estimate_s:.0f} s",
-                            f"{exc.detail}; raise --timeout or lower analysis.segments")
-        print(f"dynsim: {err}", file=sys.stderr)
     except DynsimError as exc:
+        if _is_ngspice_cost_error(exc):  # refused before ngspice started: the argument is what to change
+            err = ArgumentError("--timeout", args.timeout, f"at least ngspice's estimated time, {exc.estimate_s:.0f} s",
+                                f"{exc.detail}; raise --timeout or lower analysis.segments")
+            print(f"dynsim: {err}", file=sys.stderr)
+            return 2, None, None
         print(f"dynsim: {failure}: {exc}", file=sys.stderr)
         return 1, None, None
     return 2, None, None
+
+
+def _is_ngspice_cost_error(exc: Exception) -> bool:
+    """Whether ``exc`` is crosscheck's NgspiceCostError, without importing the cross-check (and its ngspice and
+    spice-export modules) for a command that never ran it: only a loaded module can have raised one."""
+    crosscheck = sys.modules.get("dynsim.analysis.crosscheck")
+    return crosscheck is not None and isinstance(exc, crosscheck.NgspiceCostError)
 
 
 def _cmd_netlist(args) -> int:

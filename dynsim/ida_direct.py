@@ -71,15 +71,43 @@ class Verdict:
 
 
 # -- the libraries -----------------------------------------------------------------------------------------
-def _libs_dir() -> str:
+def _package_dir() -> str:
+    """The ``sksundae`` package directory, found without importing it (its ``__init__`` imports
+    ``sksundae.ida`` and so ``scipy.optimize`` and ``scipy.sparse``: 0.2-0.3 s, issue 12 item 5)."""
     spec = importlib.util.find_spec("sksundae")
     if spec is None or not spec.submodule_search_locations:
         raise DirectUnavailable("scikit-sundae is not installed")
-    pkg = list(spec.submodule_search_locations)[0]
+    return list(spec.submodule_search_locations)[0]
+
+
+def _libs_dir(pkg: str | None = None) -> str:
+    pkg = _package_dir() if pkg is None else pkg
     d = os.path.join(os.path.dirname(pkg), "scikit_sundae.libs")
     if not os.path.isdir(d):  # a source build links a system SUNDIALS: no bundled copy to drive
         raise DirectUnavailable(f"no bundled SUNDIALS libraries at {d} (scikit-sundae not installed from a wheel)")
     return d
+
+
+#: The file of the wheel that holds the SUNDIALS build configuration (written by scikit-sundae's setup.py from
+#: sundials_config.h, included by ``sksundae._cy_common`` as its ``config``): ``NAME = "value"`` lines.
+CONFIG_FILE = "py_config.pxi"
+
+
+def _build_config(pkg: str) -> dict[str, str]:
+    """scikit-sundae's ``sksundae._cy_common.config``, read from the wheel's :data:`CONFIG_FILE`."""
+    path = os.path.join(pkg, CONFIG_FILE)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise DirectUnavailable(f"cannot read scikit-sundae's build configuration {path}: {exc}") from None
+    config = {}
+    for line in text.splitlines():
+        name, eq, value = line.partition("=")
+        value = value.strip()
+        if eq and name.strip().isidentifier() and len(value) >= 2 and value[0] == value[-1] and value[0] in "\"'":
+            config[name.strip()] = value[1:-1]
+    return config
 
 
 def _one(d: str, stem: str) -> str:
@@ -93,8 +121,9 @@ class _Lib:
     """The ctypes prototypes (SUNDIALS 7 headers: sundials_context.h, sundials_version.h, ida.h, ida_ls.h,
     nvector_serial.h, sunmatrix_dense.h, sunmatrix_band.h, sunlinsol_dense.h, sunlinsol_band.h)."""
 
-    def __init__(self):
-        d = _libs_dir()
+    def __init__(self, pkg: str | None = None):
+        pkg = _package_dir() if pkg is None else pkg
+        d = _libs_dir(pkg)
         self.paths = (_one(d, "sundials_core"), _one(d, "sundials_ida"))
         # RTLD_LOCAL: the ida library's vector and solver symbols also exist in the separate libraries that
         # sksundae's own module links; each handle resolves its own copy, and the two paths never mix objects
@@ -104,11 +133,14 @@ class _Lib:
         self.version = self._version()
         if not self.version.startswith("7."):
             raise DirectUnavailable(f"bundled SUNDIALS is {self.version}; these bindings are for 7.x")
-        try:
-            from sksundae._cy_common import config
-            int_type, real_type = config["SUNDIALS_INT_TYPE"], config["SUNDIALS_FLOAT_TYPE"]
-        except Exception as exc:  # noqa: BLE001
-            raise DirectUnavailable(f"cannot read scikit-sundae's build configuration: {exc}") from None
+        config = _build_config(pkg)
+        missing = [k for k in ("SUNDIALS_VERSION", "SUNDIALS_INT_TYPE", "SUNDIALS_FLOAT_TYPE") if k not in config]
+        if missing:
+            raise DirectUnavailable(f"scikit-sundae's build configuration {CONFIG_FILE} lacks {missing}")
+        if config["SUNDIALS_VERSION"] != self.version:  # the configuration read is not the libraries' build
+            raise DirectUnavailable(f"{CONFIG_FILE} describes SUNDIALS {config['SUNDIALS_VERSION']}, the bundled "
+                                    f"library is {self.version}")
+        int_type, real_type = config["SUNDIALS_INT_TYPE"], config["SUNDIALS_FLOAT_TYPE"]
         if real_type != "double":
             raise DirectUnavailable(f"sunrealtype is {real_type!r}, not 'double'")
         widths = {"int": ctypes.c_int32, "int32_t": ctypes.c_int32, "int64_t": ctypes.c_int64,

@@ -18,6 +18,7 @@ import numpy as np
 from . import constitutive as con
 from .errors import SceneError
 from .kinematics import MODES, Mode, gent_lock_stretch
+from .roots import brentq
 from .scene import Scene
 
 EPS0 = 8.8541878128e-12  # vacuum permittivity [F/m]
@@ -182,8 +183,6 @@ class Mechanics:
                 if nxt - lam < 1e-12:
                     break
             if (f(nxt) > 0.0) != (f(lam) > 0.0):
-                from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
-
                 return brentq(f, min(lam, nxt), max(lam, nxt), xtol=1e-14, rtol=1e-14)
             lam = nxt
             step = min(step * 1.2, 0.05)

@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import SceneError
 from ..kinematics import gent_lock_stretch
 from ..mechanics import Mechanics
+from ..roots import bounded_minimum, brentq
 from ..scene import Scene
 
 # Neo-Hookean films have no lock: the curve is followed to this stretch at the most.
@@ -96,7 +97,7 @@ def blocking_stress(mech: Mechanics, voltage_V, stretch: float = 1.0):
 def _fold_points(mech: Mechanics, lam: np.ndarray) -> list[float]:
     """Stretches where d(phi**2)/dlam = 0, in increasing order.
 
-    Sign changes of the slope on the grid are refined with brentq. A pair of folds closer together than the
+    Sign changes of the slope on the grid are refined with :func:`dynsim.roots.brentq`. A pair of folds closer together than the
     grid spacing (near the critical Jm) shows as a positive local minimum of the slope: each such minimum
     is refined, and if it dips below zero its two roots are found too.
     """
@@ -104,14 +105,10 @@ def _fold_points(mech: Mechanics, lam: np.ndarray) -> list[float]:
     slope = f(lam)
     brackets = [(lam[i], lam[i + 1]) for i in np.nonzero(slope[:-1] * slope[1:] < 0)[0]]
     minima = np.nonzero((slope[1:-1] < slope[:-2]) & (slope[1:-1] < slope[2:]) & (slope[1:-1] > 0))[0] + 1
-    if not brackets and not minima.size:  # a monotonic curve: no fold, and no need of scipy.optimize
-        return []
-    from scipy.optimize import brentq, minimize_scalar  # lazy: ~0.3 s to import (issue 12 item 5)
-
     for i in minima:
-        m = minimize_scalar(f, bounds=(lam[i - 1], lam[i + 1]), method="bounded", options={"xatol": 1e-13})
-        if m.fun < 0:
-            brackets += [(lam[i - 1], m.x), (m.x, lam[i + 1])]
+        x, fx = bounded_minimum(f, lam[i - 1], lam[i + 1], xatol=1e-13)
+        if fx < 0:
+            brackets += [(lam[i - 1], x), (x, lam[i + 1])]
     return sorted(brentq(f, a, b, xtol=1e-14, rtol=1e-13) for a, b in brackets)
 
 
@@ -196,8 +193,6 @@ def _snap_target(mech: Mechanics, lam_min: float, phi_c: float, grid: np.ndarray
         where = "Gent lock" if math.isfinite(mech.lock_stretch) else f"stretch {grid[-1]:.3g} (neo-Hookean: no lock)"
         return Snap(stretch=None, voltage_V=phi_c,
                     reason=f"no stable state below the {where}: the film thins until it breaks down")
-    from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
-
     j = up[0]
     lo = beyond[j - 1] if j > 0 else lam_min
     lam_s = brentq(g, lo, beyond[j], xtol=1e-14, rtol=1e-13)

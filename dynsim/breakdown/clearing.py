@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SceneError
+from ..roots import brentq
 from .spec import (CLEARED_AREA_REF_M2, CLEARED_AREA_SHEET_RESISTANCE_REF_OHM_PER_SQ, CLEARING_ENERGY_REF_J,
                    CLEARING_THICKNESS_REF_M, BreakdownSpec)
 
@@ -189,8 +190,6 @@ class RCSpike:
         tau = self.time_constant_s
         if self.isolated:
             return -0.5 * tau * math.log1p(-energy_J / total)
-        from scipy.optimize import brentq  # lazy: ~0.3 s to import (issue 12 item 5)
-
         hi = tau
         while float(self.energy_J(hi)) < energy_J:
             hi *= 2.0
