@@ -6,9 +6,14 @@ hits them alike); the table gives the median wall time of the process, measured 
 
 - ``python -c pass``: the interpreter alone, for reference;
 - ``import dynsim``;
-- ``first run``: ``import dynsim`` and the first ``Simulation(builtin.load("vhb_sine")).run()``;
-- ``first run, compiled path``: the same with :func:`dynsim.ida_direct.integrate_direct` for the solve;
+- ``first run``: ``import dynsim`` and the first ``Simulation(builtin.load("vhb_sine")).run()`` (the compiled
+  IDA path, :mod:`dynsim.ida_direct`, is Simulation.run's default);
 - ``dynsim run vhb_sine --no-plots``: the CLI, summary and CSV written.
+
+Python's bytecode cache is on in the children, as in an installed package (pip writes the ``.pyc`` files at
+install time; the warm-up round writes them here): an environment with ``PYTHONDONTWRITEBYTECODE=1`` would
+otherwise compile each of dynsim's ~40 modules from source in every process (about 0.16 s on this machine),
+which no installed dynsim pays. ``--no-bytecode-cache`` keeps the environment's setting.
 
 ``--outputs`` also times ``result[name]`` over every output of a fresh :class:`~dynsim.result.TransientResult`
 of an N = 4096 run (vhb_sine, one drive period, 2001 uniform output rows), in one process per tree.
@@ -36,14 +41,6 @@ HERE = Path(__file__).resolve().parent.parent
 
 FIRST_RUN = ("import dynsim\nfrom dynsim import builtin\nfrom dynsim.simulation import Simulation\n"
              "Simulation(builtin.load('vhb_sine')).run()\n")
-#: The same first run on the compiled path (dynsim.ida_direct), with Simulation.run's options.
-FIRST_RUN_COMPILED = (
-    "import dynsim\nfrom dynsim import builtin\nfrom dynsim.simulation import Simulation\n"
-    "from dynsim.ida_direct import integrate_direct\n"
-    "sim = Simulation(builtin.load('vhb_sine'))\na, p = sim.scene.analysis, sim.plan\n"
-    "integrate_direct(sim.system, a.t_end_s, sim.tolerances, storage=p.storage, event_policy=p.events,\n"
-    "                 pull_in_stretch=p.pull_in_stretch, max_order=a.max_order, max_step=a.max_step_s,\n"
-    "                 first_step=p.first_step, voltage_of=sim._terminal_voltage)\n")
 
 #: One process per tree: the median time [s] of reading every output of a fresh result, over repeats.
 OUTPUTS = """
@@ -73,14 +70,18 @@ def cases(out_dir: str) -> dict[str, list[str]]:
         "python -c pass": [py, "-c", "pass"],
         "import dynsim": [py, "-c", "import dynsim"],
         "first run (import + vhb_sine)": [py, "-c", FIRST_RUN],
-        "first run, compiled path (ida_direct)": [py, "-c", FIRST_RUN_COMPILED],
         "dynsim run vhb_sine --no-plots": [py, "-m", "dynsim.cli", "run", "vhb_sine", "--no-plots", "--out", out_dir],
     }
+
+
+BYTECODE_CACHE = True  # main() sets it from --no-bytecode-cache
 
 
 def _env(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)  # this checkout's dynsim before the installed one
+    if BYTECODE_CACHE:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
@@ -133,13 +134,18 @@ def main() -> None:
     ap.add_argument("--outputs", action="store_true", help="also time result[name] over all outputs at N = 4096")
     ap.add_argument("--output-repeats", type=int, default=5)
     ap.add_argument("--json", type=Path, help="write the numbers here too")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="keep the environment's PYTHONDONTWRITEBYTECODE (default: bytecode cached, as installed)")
     args = ap.parse_args()
+    global BYTECODE_CACHE
+    BYTECODE_CACHE = not args.no_bytecode_cache
     trees = [t.resolve() for t in (args.tree or [HERE])]
     names = {str(t): f"tree {k}" for k, t in enumerate(trees)}
     for t in trees:
         print(f"{names[str(t)]}: {t}")
-    result = {"startup_s": startup(trees, args.rounds)}
-    print(f"\nfresh processes, median of {args.rounds} interleaved rounds: wall (CPU) [s]")
+    result = {"startup_s": startup(trees, args.rounds), "bytecode_cache": BYTECODE_CACHE}
+    cache = "bytecode cached" if BYTECODE_CACHE else f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE')}"
+    print(f"\nfresh processes ({cache}), median of {args.rounds} interleaved rounds: wall (CPU) [s]")
     print("| case | " + " | ".join(names.values()) + " |")
     print("|---|" + "---:|" * len(trees))
     for c in cases("-"):

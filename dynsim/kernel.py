@@ -710,11 +710,14 @@ def ida_callbacks():
     """(residual, Jacobian, root) as numba cfuncs with IDA's C signatures (SUNDIALS 7: ``IDAResFn``,
     ``IDALsJacFn``, ``IDARootFn``), compiled or loaded from numba's cache on the first call. Each returns -1
     (unrecoverable) when the compiled code raised and the residual returns 1 (recoverable) when a value is
-    not finite: numba would otherwise print the exception and return 0, which IDA takes as success."""
+    not finite: numba would otherwise print the exception and return 0, which IDA takes as success. A fresh
+    cache entry is loaded without numba's first-dispatch cost (:func:`dynsim.native.cfunc`)."""
     global _CALLBACKS
     if _CALLBACKS is not None:
         return _CALLBACKS
-    from numba import carray, cfunc, types
+    from numba import carray, types
+
+    from .native import cfunc  # numba.cfunc(sig, cache=True), loaded from the cache without numba's refresh
 
     vp = types.voidptr
     nvec = types.CPointer(types.CPointer(vp))  # N_Vector / SUNMatrix as void***: content at [0]
@@ -723,7 +726,7 @@ def ida_callbacks():
     jac_sig = types.int32(types.float64, types.float64, nvec, nvec, nvec, nvec, table, nvec, nvec, nvec)
     root_sig = types.int32(types.float64, nvec, nvec, types.CPointer(types.float64), table)
 
-    @cfunc(res_sig, cache=True)
+    @cfunc(res_sig)
     def residual_cb(t, yy, yp, rr, ud):
         dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
         scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
@@ -756,7 +759,7 @@ def ida_callbacks():
                 return 1  # a Newton iterate left the physical domain: IDA retries with a smaller step
         return 0
 
-    @cfunc(jac_sig, cache=True)
+    @cfunc(jac_sig)
     def jacobian_cb(t, cj, yy, yp, rr, JJ, ud, tmp1, tmp2, tmp3):
         dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
         scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
@@ -799,7 +802,7 @@ def ida_callbacks():
             return -1
         return 0
 
-    @cfunc(root_sig, cache=True)
+    @cfunc(root_sig)
     def root_cb(t, yy, yp, gout, ud):
         dims = carray(ud[T_DIMS], N_DIMS, dtype=np.int64)
         scal = carray(ud[T_SCAL], N_SCAL, dtype=np.float64)
