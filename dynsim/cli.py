@@ -10,6 +10,7 @@ an output holds a complete run or what it held before (:class:`dynsim.report.Out
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import signal
@@ -403,7 +404,19 @@ def _use_agg() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """The ``dynsim`` command with ``argv`` (default: the process's command line); the exit status."""
+    if argv is not None:
+        return _main(list(argv))
+    status = _main(sys.argv[1:])
+    # the process's own command line: it exits next. Its objects need no final garbage collection (with
+    # numba's compiled code loaded, that collection is 0.07-0.09 s of a 0.5 s command; issue 12 item 5).
+    # Outputs are committed by now and atexit handlers still run; called with argv (tests, scripts), the
+    # interpreter's state is left alone.
+    gc.freeze()
+    return status
+
+
+def _main(argv: list[str]) -> int:
     _use_agg()
     args = _parser().parse_args(argv)
     args.argv = argv

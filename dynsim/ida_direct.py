@@ -261,23 +261,6 @@ def load() -> _Lib:
     return _LIB
 
 
-#: The compiled functions a run on this path calls from Python (the drivers here, the kernel's rows from
-#: dynsim.system): :func:`preload` installs numba's cached code for them without numba's first-dispatch cost.
-#: A name missing here costs time, not correctness (numba loads it on its first call);
-#: tests/test_startup_native.py checks that a plain run needs no other.
-PYTHON_ENTRY_POINTS = ("_drive_steps", "_drive_outputs", "_merge_rows", "_last_row_time")
-
-
-def preload() -> int:
-    """Load numba's cached code for :data:`PYTHON_ENTRY_POINTS` and ``kernel.rows`` (:func:`dynsim.native.
-    load_cached`; the IDA callbacks load with :func:`dynsim.kernel.ida_callbacks`). Returns the number of
-    overloads loaded."""
-    from .native import load_cached
-
-    here = globals()
-    return load_cached(K.rows, *(here[name] for name in PYTHON_ENTRY_POINTS if name in here))
-
-
 def available() -> Verdict:
     """Whether the bundled IDA can be driven directly; the reason when it cannot."""
     try:
@@ -925,3 +908,13 @@ def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
             dyp[k, :] = xyp[j]
             j -= 1
         k -= 1
+
+
+# -- loading: the compiled drivers above load numba's cached code without its first-dispatch cost ------------
+def _install_native_loading():
+    from .native import install
+
+    install(globals())
+
+
+_install_native_loading()

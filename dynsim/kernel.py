@@ -823,3 +823,14 @@ def ida_callbacks():
 
     _CALLBACKS = (residual_cb, jacobian_cb, root_cb)
     return _CALLBACKS
+
+
+def _install_native_loading():
+    """The kernel's functions called from Python (``rows`` from dynsim.system, ...) load numba's cached code
+    without numba's first-dispatch cost (:func:`dynsim.native.install`)."""
+    from .native import install
+
+    install(globals())
+
+
+_install_native_loading()

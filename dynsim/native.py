@@ -9,7 +9,9 @@ key (the signature, the CPU name and features, the hash of the bytecode and of t
 code handed to numba's own JIT engine.
 
 :func:`load_cached` and :func:`cfunc` do exactly that load, skipping only the refresh, and install the result
-where numba's dispatch puts it (an ``njit`` dispatcher's overloads; a ``cfunc``'s library and address). So:
+where numba's dispatch puts it (an ``njit`` dispatcher's overloads; a ``cfunc``'s library and address);
+:func:`install`, called at the end of a module, makes each of its cached dispatchers do it on its first call
+from Python, so that a run loads what it calls and nothing else. So:
 
 - the machine code is numba's, to the bit, and is invalidated exactly as numba's cache is (numba's own index
   and key decide: an edited source file or another CPU means no load);
@@ -159,6 +161,42 @@ def load_cached(*dispatchers) -> int:
         except Exception:  # noqa: BLE001  (numba's own path loads or compiles it on the first call)
             continue
     return loaded
+
+
+class _FirstCall:
+    """Stands in for a dispatcher's ``_compile_for_args``, which numba's C dispatch calls when no compiled
+    overload matches the arguments and which returns the function to call: it loads the cached overloads once
+    (:func:`load_cached`), then hands over to numba's own ``_compile_for_args``, which types the arguments and
+    returns the loaded overload that matches them, or compiles one."""
+
+    def __init__(self, dispatcher):
+        self.dispatcher = dispatcher
+
+    def __call__(self, *args, **kws):
+        disp = self.dispatcher
+        try:
+            del disp._compile_for_args  # numba's own method from now on
+        except AttributeError:  # another thread was first
+            pass
+        load_cached(disp)
+        return type(disp)._compile_for_args(disp, *args, **kws)
+
+
+def install(namespace: dict) -> int:
+    """Make every ``@njit(cache=True)`` dispatcher in ``namespace`` (a module's ``globals()``) load numba's
+    cached code without the refresh on its first call from Python (:class:`_FirstCall`): only what a run
+    calls is loaded. Calls from other compiled code are numba's business (typed at their compile). Returns
+    the number of dispatchers prepared (0 when this module is off)."""
+    if not enabled():
+        return 0
+    from numba.core.registry import CPUDispatcher
+
+    n = 0
+    for obj in list(namespace.values()):
+        if isinstance(obj, CPUDispatcher) and _function_cache(obj) is not None and not obj.overloads:
+            obj._compile_for_args = _FirstCall(obj)
+            n += 1
+    return n
 
 
 def cfunc(sig) -> Callable:

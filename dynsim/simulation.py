@@ -102,8 +102,6 @@ class Simulation:
             from .switched import integrate_switched as run
         else:  # the compiled IDA path where it can run the system (dynsim.ida_direct.select)
             run = ida_direct.select(self.system, self.plan.events, self.plan.pull_in_stretch, solver)
-            if run is ida_direct.integrate:  # numba's cached drivers, without its first-dispatch cost
-                ida_direct.preload()
         sol = run(self.system, t_end, self.tolerances, storage=self.plan.storage,
                         event_policy=self.plan.events, pull_in_stretch=self.plan.pull_in_stretch,
                         max_order=a.max_order, max_step=a.max_step_s,

@@ -56,6 +56,9 @@ def test_a_run_on_natively_loaded_code_is_numbas_run_to_the_bit(tmp_path, grid):
     assert {"ida_callbacks.<locals>.residual_cb", "ida_callbacks.<locals>.jacobian_cb",
             "ida_callbacks.<locals>.root_cb", "rows"} <= set(nat["loaded"]), nat["loaded"]
     assert not nat["refreshed"] and nat["heavy"] == [], nat
+    # each function is loaded on its first call: the driver of this output grid, not the other one
+    driver, other = ("_drive_outputs", "_drive_steps") if grid == "uniform" else ("_drive_steps", "_drive_outputs")
+    assert driver in nat["loaded"] and other not in nat["loaded"], nat["loaded"]
     a, b = np.load(tmp_path / "numba.npz"), np.load(tmp_path / "native.npz")
     for key in ("t", "y", "current"):
         assert a[key].shape == b[key].shape and np.array_equal(a[key], b[key]), key
@@ -97,7 +100,7 @@ def test_the_guards_hold_in_natively_loaded_callbacks(case, flag):
 MODULE = textwrap.dedent('''
     import numpy as np
     from numba import njit, types
-    from dynsim.native import cfunc
+    from dynsim.native import cfunc, install
 
     SCALE = {scale}
 
@@ -110,6 +113,8 @@ MODULE = textwrap.dedent('''
         def cb(x):
             return SCALE * x + 1.0
         return cb
+
+    install(globals())  # as dynsim.kernel and dynsim.ida_direct do
 ''')
 
 PROBE = textwrap.dedent("""
@@ -117,10 +122,12 @@ PROBE = textwrap.dedent("""
     sys.path.insert(0, sys.argv[1])
     import nbmod
     from dynsim import native
-    n = native.load_cached(nbmod.scaled)
+    value = nbmod.scaled(2.0)  # the first call from Python: loaded from the cache, or compiled by numba
     cb = nbmod.callback()
     f = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double)(cb.address)
-    print(json.dumps({"loaded": native.LOADED, "n": n, "value": nbmod.scaled(2.0), "cb": f(2.0)}))
+    from numba.core.registry import cpu_target
+    print(json.dumps({"loaded": native.LOADED, "value": value, "cb": f(2.0),
+                      "refreshed": bool(cpu_target.target_context._registries)}))
 """)
 
 
@@ -131,15 +138,15 @@ def test_an_edited_source_is_not_loaded_and_numba_recompiles_it(tmp_path):
     mod = tmp_path / "nbmod.py"
     mod.write_text(MODULE.format(scale=3.0))
     first = _fresh(PROBE, str(tmp_path), env=env)  # nothing cached: numba compiles and caches
-    assert first["loaded"] == [] and first["n"] == 0 and (first["value"], first["cb"]) == (6.0, 7.0)
+    assert first["loaded"] == [] and first["refreshed"] and (first["value"], first["cb"]) == (6.0, 7.0)
     again = _fresh(PROBE, str(tmp_path), env=env)
-    assert again["n"] == 1 and set(again["loaded"]) == {"scaled", "callback.<locals>.cb"}
+    assert set(again["loaded"]) == {"scaled", "callback.<locals>.cb"} and not again["refreshed"]
     assert (again["value"], again["cb"]) == (6.0, 7.0)
     st = mod.stat()
     mod.write_text(MODULE.format(scale=5.0))
     os.utime(mod, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # a later stamp, as an edit makes
     edited = _fresh(PROBE, str(tmp_path), env=env)
-    assert edited["loaded"] == [] and (edited["value"], edited["cb"]) == (10.0, 11.0)
+    assert edited["loaded"] == [] and edited["refreshed"] and (edited["value"], edited["cb"]) == (10.0, 11.0)
     reloaded = _fresh(PROBE, str(tmp_path), env=env)
     assert set(reloaded["loaded"]) == {"scaled", "callback.<locals>.cb"}
     assert (reloaded["value"], reloaded["cb"]) == (10.0, 11.0)
