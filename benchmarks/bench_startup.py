@@ -10,10 +10,10 @@ hits them alike); the table gives the median wall time of the process, measured 
   IDA path, :mod:`dynsim.ida_direct`, is Simulation.run's default);
 - ``dynsim run vhb_sine --no-plots``: the CLI, summary and CSV written.
 
-Python's bytecode cache is on in the children, as in an installed package (pip writes the ``.pyc`` files at
-install time; the warm-up round writes them here): an environment with ``PYTHONDONTWRITEBYTECODE=1`` would
-otherwise compile each of dynsim's ~40 modules from source in every process (about 0.16 s on this machine),
-which no installed dynsim pays. ``--no-bytecode-cache`` keeps the environment's setting.
+The children may write Python's bytecode cache (``PYTHONDONTWRITEBYTECODE`` is dropped from their
+environment), as an installed package has its ``.pyc`` files (pip writes them at install time); the warm-up
+round writes them for each tree. Without them every process compiles dynsim's ~40 modules from source (about
+0.16 s on this machine), which no installed dynsim pays.
 
 ``--outputs`` also times ``result[name]`` over every output of a fresh :class:`~dynsim.result.TransientResult`
 of an N = 4096 run (vhb_sine, one drive period, 2001 uniform output rows), in one process per tree.
@@ -74,14 +74,10 @@ def cases(out_dir: str) -> dict[str, list[str]]:
     }
 
 
-BYTECODE_CACHE = True  # main() sets it from --no-bytecode-cache
-
-
 def _env(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)  # this checkout's dynsim before the installed one
-    if BYTECODE_CACHE:
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # .pyc files, as installed (the module docstring)
     return env
 
 
@@ -134,18 +130,13 @@ def main() -> None:
     ap.add_argument("--outputs", action="store_true", help="also time result[name] over all outputs at N = 4096")
     ap.add_argument("--output-repeats", type=int, default=5)
     ap.add_argument("--json", type=Path, help="write the numbers here too")
-    ap.add_argument("--no-bytecode-cache", action="store_true",
-                    help="keep the environment's PYTHONDONTWRITEBYTECODE (default: bytecode cached, as installed)")
     args = ap.parse_args()
-    global BYTECODE_CACHE
-    BYTECODE_CACHE = not args.no_bytecode_cache
     trees = [t.resolve() for t in (args.tree or [HERE])]
     names = {str(t): f"tree {k}" for k, t in enumerate(trees)}
     for t in trees:
         print(f"{names[str(t)]}: {t}")
-    result = {"startup_s": startup(trees, args.rounds), "bytecode_cache": BYTECODE_CACHE}
-    cache = "bytecode cached" if BYTECODE_CACHE else f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE')}"
-    print(f"\nfresh processes ({cache}), median of {args.rounds} interleaved rounds: wall (CPU) [s]")
+    result = {"startup_s": startup(trees, args.rounds)}
+    print(f"\nfresh processes, median of {args.rounds} interleaved rounds: wall (CPU) [s]")
     print("| case | " + " | ".join(names.values()) + " |")
     print("|---|" + "---:|" * len(trees))
     for c in cases("-"):
