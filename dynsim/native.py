@@ -21,7 +21,8 @@ from Python, so that a run loads what it calls and nothing else. So:
   normal path, which compiles, refreshes the cache and pays the refresh once. ``DYNSIM_NATIVE=0`` turns this
   module off (numba's own loading everywhere), for debugging and for the tests that compare the two.
 
-This uses numba internals (``Cache._load_overload``, ``Cache._index_key``, ``_cache_file._load_index``);
+This uses numba internals (``Cache._index_key``, the cache file's ``_load_index`` and ``_data_path``, the
+cache implementation's ``rebuild``, ``environment._rebuild_env``, a dispatcher's ``_compile_for_args``);
 :data:`TESTED_NUMBA` is the numba release series it was written against, and any other version takes numba's
 path. ``tests/test_startup_native.py`` checks the trajectory against numba's own loading, bit for bit.
 """
