@@ -6,9 +6,14 @@ hits them alike); the table gives the median wall time of the process, measured 
 
 - ``python -c pass``: the interpreter alone, for reference;
 - ``import dynsim``;
-- ``first run``: ``import dynsim`` and the first ``Simulation(builtin.load("vhb_sine")).run()``;
-- ``first run, compiled path``: the same with :func:`dynsim.ida_direct.integrate_direct` for the solve;
+- ``first run``: ``import dynsim`` and the first ``Simulation(builtin.load("vhb_sine")).run()`` (the compiled
+  IDA path, :mod:`dynsim.ida_direct`, is Simulation.run's default);
 - ``dynsim run vhb_sine --no-plots``: the CLI, summary and CSV written.
+
+The children may write Python's bytecode cache (``PYTHONDONTWRITEBYTECODE`` is dropped from their
+environment), as an installed package has its ``.pyc`` files (pip writes them at install time); the warm-up
+round writes them for each tree. Without them every process compiles dynsim's ~40 modules from source (about
+0.16 s on this machine), which no installed dynsim pays.
 
 ``--outputs`` also times ``result[name]`` over every output of a fresh :class:`~dynsim.result.TransientResult`
 of an N = 4096 run (vhb_sine, one drive period, 2001 uniform output rows), in one process per tree.
@@ -36,14 +41,6 @@ HERE = Path(__file__).resolve().parent.parent
 
 FIRST_RUN = ("import dynsim\nfrom dynsim import builtin\nfrom dynsim.simulation import Simulation\n"
              "Simulation(builtin.load('vhb_sine')).run()\n")
-#: The same first run on the compiled path (dynsim.ida_direct), with Simulation.run's options.
-FIRST_RUN_COMPILED = (
-    "import dynsim\nfrom dynsim import builtin\nfrom dynsim.simulation import Simulation\n"
-    "from dynsim.ida_direct import integrate_direct\n"
-    "sim = Simulation(builtin.load('vhb_sine'))\na, p = sim.scene.analysis, sim.plan\n"
-    "integrate_direct(sim.system, a.t_end_s, sim.tolerances, storage=p.storage, event_policy=p.events,\n"
-    "                 pull_in_stretch=p.pull_in_stretch, max_order=a.max_order, max_step=a.max_step_s,\n"
-    "                 first_step=p.first_step, voltage_of=sim._terminal_voltage)\n")
 
 #: One process per tree: the median time [s] of reading every output of a fresh result, over repeats.
 OUTPUTS = """
@@ -73,7 +70,6 @@ def cases(out_dir: str) -> dict[str, list[str]]:
         "python -c pass": [py, "-c", "pass"],
         "import dynsim": [py, "-c", "import dynsim"],
         "first run (import + vhb_sine)": [py, "-c", FIRST_RUN],
-        "first run, compiled path (ida_direct)": [py, "-c", FIRST_RUN_COMPILED],
         "dynsim run vhb_sine --no-plots": [py, "-m", "dynsim.cli", "run", "vhb_sine", "--no-plots", "--out", out_dir],
     }
 
@@ -81,6 +77,7 @@ def cases(out_dir: str) -> dict[str, list[str]]:
 def _env(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)  # this checkout's dynsim before the installed one
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # .pyc files, as installed (the module docstring)
     return env
 
 
