@@ -57,7 +57,9 @@ def operating_point(system: DeaSystem, bias_V: float) -> np.ndarray:
     mech = system.mech
     if system.prescribed:
         lam = system.lam0
-    elif bias_V == 0.0:
+    elif bias_V**2 <= abs(mech.voltage_squared(system.lam0)):
+        # a bias whose square is within the curve's rounding at rest (the curve is 0 there up to the rest
+        # stretch's own rounding; a square that underflows) leaves the film at rest
         lam = system.lam0
     else:
         target = bias_V**2

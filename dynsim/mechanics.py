@@ -18,7 +18,7 @@ import numpy as np
 from . import constitutive as con
 from .errors import SceneError
 from .kinematics import MODES, Mode, gent_lock_stretch
-from .roots import brentq
+from .roots import bracketed_root
 from .scene import Scene
 
 EPS0 = 8.8541878128e-12  # vacuum permittivity [F/m]
@@ -183,7 +183,7 @@ class Mechanics:
                 if nxt - lam < 1e-12:
                     break
             if (f(nxt) > 0.0) != (f(lam) > 0.0):
-                return brentq(f, min(lam, nxt), max(lam, nxt), xtol=1e-14, rtol=1e-14)
+                return bracketed_root(f, min(lam, nxt), max(lam, nxt), xtol=1e-14, rtol=1e-14)
             lam = nxt
             step = min(step * 1.2, 0.05)
             if lam > 1e3 or lam < 1e-3:

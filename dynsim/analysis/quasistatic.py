@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import SceneError
 from ..kinematics import gent_lock_stretch
 from ..mechanics import Mechanics
-from ..roots import bounded_minimum, brentq
+from ..roots import bounded_minimum, bracketed_root
 from ..scene import Scene
 
 # Neo-Hookean films have no lock: the curve is followed to this stretch at the most.
@@ -97,7 +97,7 @@ def blocking_stress(mech: Mechanics, voltage_V, stretch: float = 1.0):
 def _fold_points(mech: Mechanics, lam: np.ndarray) -> list[float]:
     """Stretches where d(phi**2)/dlam = 0, in increasing order.
 
-    Sign changes of the slope on the grid are refined with :func:`dynsim.roots.brentq`. A pair of folds closer together than the
+    Sign changes of the slope on the grid are refined with :func:`dynsim.roots.bracketed_root`. A pair of folds closer together than the
     grid spacing (near the critical Jm) shows as a positive local minimum of the slope: each such minimum
     is refined, and if it dips below zero its two roots are found too.
     """
@@ -109,7 +109,7 @@ def _fold_points(mech: Mechanics, lam: np.ndarray) -> list[float]:
         x, fx = bounded_minimum(f, lam[i - 1], lam[i + 1], xatol=1e-13)
         if fx < 0:
             brackets += [(lam[i - 1], x), (x, lam[i + 1])]
-    return sorted(brentq(f, a, b, xtol=1e-14, rtol=1e-13) for a, b in brackets)
+    return sorted(bracketed_root(f, a, b, xtol=1e-14, rtol=1e-13) for a, b in brackets)
 
 
 def solve_quasistatic(scene: Scene) -> QuasiStaticResult:
@@ -195,5 +195,5 @@ def _snap_target(mech: Mechanics, lam_min: float, phi_c: float, grid: np.ndarray
                     reason=f"no stable state below the {where}: the film thins until it breaks down")
     j = up[0]
     lo = beyond[j - 1] if j > 0 else lam_min
-    lam_s = brentq(g, lo, beyond[j], xtol=1e-14, rtol=1e-13)
+    lam_s = bracketed_root(g, lo, beyond[j], xtol=1e-14, rtol=1e-13)
     return Snap(stretch=lam_s, voltage_V=phi_c, reason="snap-through to the stiffening branch")

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SceneError
-from ..roots import brentq
+from ..roots import bracketed_root
 from .spec import (CLEARED_AREA_REF_M2, CLEARED_AREA_SHEET_RESISTANCE_REF_OHM_PER_SQ, CLEARING_ENERGY_REF_J,
                    CLEARING_THICKNESS_REF_M, BreakdownSpec)
 
@@ -193,7 +193,7 @@ class RCSpike:
         hi = tau
         while float(self.energy_J(hi)) < energy_J:
             hi *= 2.0
-        return brentq(lambda t: float(self.energy_J(t)) - energy_J, 0.0, hi, xtol=1e-15 * hi, rtol=1e-14)
+        return bracketed_root(lambda t: float(self.energy_J(t)) - energy_J, 0.0, hi, xtol=1e-15 * hi, rtol=1e-14)
 
 
 def segment_spike(spec: BreakdownSpec, capacitance_F: float, voltage_V: float, source_voltage_V: float = 0.0,
