@@ -9,7 +9,8 @@ Each case is a new interpreter that imports dynsim, builds ``Simulation`` of the
 one path (``solver="compiled"`` or ``"scikit"``) and reads every output (``result[name]`` for
 ``result.available()``). It reports the peak resident set (``getrusage(RUSAGE_SELF).ru_maxrss``, which only
 grows) after each stage, so each figure is the peak up to and including that stage, and the wall time of the
-run. The stored rows alone are ``2 x rows x n x 8`` bytes (``y`` and ``yp``).
+run. The stored rows alone are ``rows x (n + N_RATES) x 8`` bytes (``Solution.y`` and ``Solution.rates``: a
+row keeps of IDA's y' only the rates the outputs read, ``dynsim.solve.row_rates``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+N_RATES = 2  # dynsim.solve.N_RATES (not imported: this parent process stays free of dynsim's imports)
 
 CHILD = r"""
 import json, resource, sys, time, warnings
@@ -73,7 +75,7 @@ def main() -> None:
     ap.add_argument("--timeout", type=float, default=300.0)
     a = ap.parse_args()
     print("| N | states | outputs | path | after imports [MB] | after Simulation() [MB] | after run [MB] | after "
-          "reading every output [MB] | rows stored (y, yp) [MB] | run [s] | run + outputs [s] |")
+          "reading every output [MB] | rows stored (y, rates) [MB] | run [s] | run + outputs [s] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for N in a.N:
         for points in a.points:
@@ -83,7 +85,7 @@ def main() -> None:
                     print(f"| {N} | | {points} | {solver} | {r.get('imports', 0):.0f} | {r.get('simulation', 0):.0f} | "
                           f"{r.get('error') or 'refused: ' + r['refused']} | | | | |", flush=True)
                     continue
-                stored = 2 * r["rows"] * r["n"] * 8 / 2**20
+                stored = r["rows"] * (r["n"] + N_RATES) * 8 / 2**20
                 print(f"| {N} | {r['n']} | {points} | {r['solver']} | {r['imports']:.0f} | {r['simulation']:.0f} | "
                       f"{r['run']:.0f} | {r['outputs']:.0f} | {stored:.0f} | {r['run_s']:.2f} | {r['wall_s']:.2f} |",
                       flush=True)

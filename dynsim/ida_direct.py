@@ -328,17 +328,21 @@ def _set_array_pointer(typingctx, addr, data, v):
 
 
 @njit(cache=True, nogil=True)
-def _drive_outputs(fn, mem, tout, k, Y, YP, vy, vyp, tret):
-    """IDASolve NORMAL to each ``tout[k:]``, the result written straight into rows ``k..`` of ``Y``, ``YP``
-    (the output vectors' data pointers are moved onto each row). Returns (next row, last flag): it stops
-    after the last output, at a stop time, at a root (the row holds the root state) and at a failure."""
+def _drive_outputs(fn, mem, tout, k, Y, R, yp, vy, vyp, tret, il, u0, u1):
+    """IDASolve NORMAL to each ``tout[k:]``, the state written straight into row ``k..`` of ``Y`` (the output
+    vector's data pointer is moved onto each row), y' into the scratch ``yp`` and its kept rates
+    (``solve.row_rates``) into row ``k`` of ``R``. Returns (next row, last flag): it stops after the last
+    output, at a stop time, at a root (the row holds the root state) and at a failure."""
     n = Y.shape[1]
     flag = 0
+    _set_array_pointer(fn[1], yp.ctypes.data, vyp)
     while k < len(tout):
         _set_array_pointer(fn[1], Y.ctypes.data + 8 * n * k, vy)
-        _set_array_pointer(fn[1], YP.ctypes.data + 8 * n * k, vyp)
         flag = _ida_solve(fn[0], mem, tout[k], tret.ctypes.data, vy, vyp, 1)
-        if flag < 0 or flag == 2:
+        if flag < 0:
+            return k, flag
+        S.row_rates(yp, il, u0, u1, R[k])
+        if flag == 2:
             return k, flag
         k += 1
         if flag == 1:
@@ -359,16 +363,17 @@ def _last_row_time(fv, ft, nfree):
 
 
 @njit(cache=True, nogil=True)
-def _offer(t, y, yp, lam, ft, fy, fyp, flam, fidx, iv, fv):
-    """``solve._Rows.offer`` on preallocated arrays: an accepted step is held if its index falls on the stride;
-    above twice the limit every other held step is dropped and the stride doubles."""
+def _offer(t, y, yp, lam, ft, fy, fr, flam, fidx, iv, fv, il, u0, u1):
+    """``solve._Rows.offer`` on preallocated arrays: an accepted step is held (its y, and the rates of its y'
+    that a row keeps: ``solve.row_rates``) if its index falls on the stride; above twice the limit every other
+    held step is dropped and the stride doubles."""
     iv[I_COUNT] += 1
     nfree = iv[I_NFREE]
     if iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, nfree):
         return
     ft[nfree], flam[nfree], fidx[nfree] = t, lam, iv[I_COUNT]
     fy[nfree, :] = y
-    fyp[nfree, :] = yp
+    S.row_rates(yp, il, u0, u1, fr[nfree])
     nfree += 1
     while nfree > 2 * iv[I_LIMIT] and iv[I_STRIDE] < _STRIDE_CAP:
         iv[I_STRIDE] *= 2
@@ -378,18 +383,19 @@ def _offer(t, y, yp, lam, ft, fy, fyp, flam, fidx, iv, fv):
                 if kept != k:
                     ft[kept], flam[kept], fidx[kept] = ft[k], flam[k], fidx[k]
                     fy[kept, :] = fy[k]
-                    fyp[kept, :] = fyp[k]
+                    fr[kept, :] = fr[k]
                 kept += 1
         nfree = kept
     iv[I_NFREE] = nfree
 
 
 @njit(cache=True, nogil=True)
-def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy, fyp, flam, fidx, iv, fv,
-                 recent, scal, il, hook, keep):
+def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, orates, olam, ft, fy, fr, flam, fidx, iv, fv,
+                 recent, scal, il, u0, u1, hook, keep):
     """``solve._interval_stepping`` in compiled code: IDA_ONE_STEP towards the stop time ``b``, each step into
     ``ys``, ``yps``; the outputs ``outs`` inside a step interpolated by IDA (IDA_NORMAL) into rows of ``oy``,
-    ``oyp`` (``iv[I_J]`` the next); the remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
+    their y' into the scratch ``oyp`` and its kept rates into rows of ``orates`` (``iv[I_J]`` the next); the
+    remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
     (``hook``); the steps offered to the free rows (``keep``). Returns at a root (2), at ``b`` (its flag), at
     a failure (IDA's flag, RC_STALLED, RC_TOO_MUCH_WORK); ``fv[F_T]`` is the last accepted step's time."""
     while True:
@@ -403,8 +409,9 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy
         while iv[I_J] < len(outs) and outs[iv[I_J]] <= t_new:
             j = iv[I_J]
             _set_array_pointer(fn[1], oy[j].ctypes.data, vy)
-            _set_array_pointer(fn[1], oyp[j].ctypes.data, vyp)
+            _set_array_pointer(fn[1], oyp.ctypes.data, vyp)
             _ida_solve(fn[0], mem, outs[j], tret.ctypes.data + 8, vy, vyp, 1)  # interpolated: cannot fail
+            S.row_rates(oyp, il, u0, u1, orates[j])
             olam[j] = max(lam_before, oy[j, il] + scal[K.S_LAM0])
             iv[I_J] += 1
         if hook:
@@ -429,7 +436,7 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy
         if t_new >= b:
             return flag
         if keep:
-            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fyp, flam, fidx, iv, fv)
+            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fr, flam, fidx, iv, fv, il, u0, u1)
 
 
 # -- the user-data table -----------------------------------------------------------------------------------
@@ -657,7 +664,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
         yp = system.consistent_derivative(0.0, y)
     log = S._EventLog(system, names, g, dirs, policy, voltage_of, t_end)
     rows = _StepRows(system.n, max_outputs - n_edges if output_times is None else 0) if stepping else S._Rows(0)
-    rows.add(0.0, y, yp, system.lam_max)
+    rows.add(0.0, y, S.rates_of(system, yp), system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
     wall0 = time.perf_counter()
@@ -700,7 +707,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
             solver.free()
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["solver"] = "compiled"
-    ts_arr, ys_arr, yps_arr, lmax_arr = rows.arrays()
+    ts_arr, ys_arr, rates_arr, lmax_arr = rows.arrays()
     stats["output_rows"] = len(ts_arr)
     if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
@@ -709,58 +716,62 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
                           {"stretch": float(ys_arr[good, system.iL] + system.lam0)},
                           S._drive_hint(system, (float(ts_arr[good]), float(ts_arr[bad]), last_res_t))
                           or "the state left its physical domain; tighten rtol or check the events")
-    return S.Solution(ts_arr, ys_arr, yps_arr, lmax_arr, log.events, stats, log.stopped)
+    return S.Solution(ts_arr, ys_arr, rates_arr, lmax_arr, log.events, stats, log.stopped)
 
 
 def integrate_direct(system, t_end: float, tol, **kwargs):
-    """:func:`integrate` as arrays ``(t [s], y, yp, stats)`` (for benchmarks/bench_work_precision.py)."""
+    """:func:`integrate` as arrays ``(t [s], y, rates, stats)`` (``rates``: ``Solution.rates``; for
+    benchmarks/bench_startup.py)."""
     sol = integrate(system, t_end, tol, **kwargs)
-    return sol.t, sol.y, sol.yp, sol.stats
+    return sol.t, sol.y, sol.rates, sol.stats
 
 
 def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
                     window: float):
     """``solve._interval_batch``: IDA_NORMAL to each output time inside [a, b] and to b, the rows written by
-    IDA in place; a root of a 'stop' event ends the interval at the root (scikit-sundae's terminal events),
-    a flagged one is a row between the outputs. Returns the state at the interval's last row."""
+    IDA in place (y; of y' only the rates a row keeps, ``solve.row_rates``); a root of a 'stop' event ends the
+    interval at the root (scikit-sundae's terminal events), a flagged one is a row between the outputs.
+    Returns the state and its derivative at the interval's last row."""
     lib, mem = solver.lib, solver.mem.value
     tspan, is_row = S.budget_times(a, b, inside, window)
-    T, Y, YP = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), system.n))
-    Y[0], YP[0] = y, yp
+    T, Y, R = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), S.N_RATES))
+    Y[0], R[0] = y, S.rates_of(system, yp)
+    ypk = np.empty(system.n)  # y' of the last output (only its rates are rows)
     tret = np.zeros(1)
     lam = system.lam_max
-    roots = []  # (t, y, yp, fired) of every root met
+    line = (system.iL, system.sU.start, system.sU.stop)
+    roots = []  # (t, y, rates, fired) of every root met
     k = 1
     while True:
-        k, flag = _drive_outputs(lib.fn, mem, tspan, k, Y, YP, solver.vy, solver.vyp, tret)
+        k, flag = _drive_outputs(lib.fn, mem, tspan, k, Y, R, ypk, solver.vy, solver.vyp, tret, *line)
         if flag < 0:
             raise S._IdaFailure(int(flag), S.IDA_FLAGS.get(int(flag), ("", f"IDA flag {flag}", ""))[1],
                                 float(tret[0]), Y[k].copy())
         if flag != IDA_ROOT_RETURN:
             break
         fired = [r for r, hit in enumerate(solver.root_info()) if hit]
-        roots.append((float(tret[0]), Y[k].copy(), YP[k].copy(), fired))
+        roots.append((float(tret[0]), Y[k].copy(), R[k].copy(), fired))
         if any(solver.stops[r] for r in fired):  # a terminal event: its state is the interval's last row
             T[k] = tret[0]
             k += 1
             break
     keep = is_row[:k].copy()
     keep[-1] = True  # the end, or a stop event's state
-    T, Y, YP = T[:k], Y[:k], YP[:k]  # views: at N = 4096 and 2001 rows each is 66 MB
+    T, Y, R = T[:k], Y[:k], R[:k]  # views: at N = 4096 and 2001 rows Y is 66 MB
     if not keep.all():
-        T, Y, YP = T[keep], Y[keep], YP[keep]
-    recorded = [(t_ev, y_ev, yp_ev) for t_ev, y_ev, yp_ev, fired in roots
+        T, Y, R = T[keep], Y[keep], R[keep]
+    recorded = [(t_ev, y_ev, r_ev) for t_ev, y_ev, r_ev, fired in roots
                 if any([log._report(r, t_ev, y_ev) for r in fired])]
     if len(tspan) == 2:  # solve._interval_batch's two-point span: the event rows, then the end
-        for t_ev, y_ev, yp_ev in recorded:
-            rows.add(t_ev, y_ev, yp_ev, lam)
-        rows.add(float(T[-1]), Y[-1], YP[-1], lam)
-        return Y[-1], YP[-1]
-    rows.add_block(T, Y, YP, np.full(len(T), lam))
-    for t_ev, y_ev, yp_ev in recorded:  # flagged events between outputs (a stop event is the last row)
+        for t_ev, y_ev, r_ev in recorded:
+            rows.add(t_ev, y_ev, r_ev, lam)
+        rows.add(float(T[-1]), Y[-1], R[-1], lam)
+        return Y[-1], ypk
+    rows.add_block(T, Y, R, np.full(len(T), lam))
+    for t_ev, y_ev, r_ev in recorded:  # flagged events between outputs (a stop event is the last row)
         if t_ev not in T:
-            rows.add_between(t_ev, y_ev, yp_ev, lam)
-    return Y[-1], YP[-1]
+            rows.add_between(t_ev, y_ev, r_ev, lam)
+    return Y[-1], ypk
 
 
 def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
@@ -770,7 +781,8 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     lib, mem, ud = solver.lib, solver.mem.value, solver.ud
     n = system.n
     ys, yps, tret = np.empty(n), np.empty(n), np.zeros(2)
-    oy, oyp, olam = np.empty((len(inside), n)), np.empty((len(inside), n)), np.empty(len(inside))
+    oy, oyp, olam = np.empty((len(inside), n)), np.empty(n), np.empty(len(inside))
+    orates = np.empty((len(inside), S.N_RATES))
     iv, fv = rows.iv, rows.fv
     iv[I_STEPS] = iv[I_REPEATS] = iv[I_J] = 0
     iv[I_WLIMIT] = budget[0]
@@ -782,12 +794,12 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     hook = bool(system.needs_step_hook)
     j_done = 0
     while True:
-        flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, olam,
-                            rows.ft, rows.fy, rows.fyp, rows.flam, rows.fidx, iv, fv, recent, ud.scal, system.iL, hook,
-                            keep_steps)
+        flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, orates, olam,
+                            rows.ft, rows.fy, rows.fr, rows.flam, rows.fidx, iv, fv, recent, ud.scal, system.iL,
+                            system.sU.start, system.sU.stop, hook, keep_steps)
         system.lam_max = float(ud.scal[K.S_LAM_MAX])  # the Python side (restarts, events) sees the memory
         for j in range(j_done, int(iv[I_J])):
-            rows.add(float(inside[j]), oy[j], oyp[j], float(olam[j]))
+            rows.add(float(inside[j]), oy[j], orates[j], float(olam[j]))
         j_done = int(iv[I_J])
         if flag < 0:
             if flag == RC_STALLED:
@@ -800,40 +812,41 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
             t_ev = float(tret[0])
             fired = [r for r, hit in enumerate(solver.root_info()) if hit]
             if any([log._report(r, t_ev, ys) for r in fired]):
-                rows.add(t_ev, ys, yps, system.lam_max)
+                rows.add(t_ev, ys, S.rates_of(system, yps), system.lam_max)
             if log.stopped:
                 return ys.copy(), yps.copy(), int(iv[I_STEPS])
             continue
-        rows.add(b, ys, yps, system.lam_max)  # the loop returned at b
+        rows.add(b, ys, S.rates_of(system, yps), system.lam_max)  # the loop returned at b
         return ys.copy(), yps.copy(), int(iv[I_STEPS])
 
 
 class _StepRows:
     """``solve._Rows`` of the stepping path: the rows always kept (start, edges, events, outputs) in a list,
     IDA's accepted steps in preallocated arrays that :func:`_offer` thins in compiled code (at most
-    ``2 limit + 1`` held); :meth:`arrays` picks ``limit`` of them evenly and merges, as ``_Rows.arrays``."""
+    ``2 limit + 1`` held: y and the kept rates of y', ``solve.row_rates``); :meth:`arrays` picks ``limit`` of
+    them evenly and merges, as ``_Rows.arrays``."""
 
     def __init__(self, n: int, limit: int):
         limit = max(int(limit), 0)
         cap = 2 * limit + 1
         self.fixed: list[tuple] = []
         self.ft, self.flam, self.fidx = np.empty(cap), np.empty(cap), np.zeros(cap, np.int64)
-        self.fy, self.fyp = np.empty((cap, n)), np.empty((cap, n))
+        self.fy, self.fr = np.empty((cap, n)), np.empty((cap, S.N_RATES))
         self.iv, self.fv = np.zeros(8, np.int64), np.zeros(3)
         self.recent = None  # the step budget's ring (_interval_stepping)
         self.iv[I_STRIDE], self.iv[I_LIMIT] = 1, limit
         self.fv[F_LASTFIX] = -np.inf
 
-    def add(self, t, y, yp, lam_max) -> None:
+    def add(self, t, y, rates, lam_max) -> None:
         """A row always kept; one at or before the last row's time is not (``_Rows.add``)."""
         if t > _last_row_time(self.fv, self.ft, int(self.iv[I_NFREE])):
-            self.fixed.append((t, np.array(y, float), np.array(yp, float), lam_max))
+            self.fixed.append((t, np.array(y, float), np.array(rates, float), lam_max))
             self.fv[F_LASTFIX] = t
 
     def arrays(self):
-        """(t, y, yp, lam_max) of the rows in time order: the picked steps and the kept rows merged in place in
-        the step buffer where it holds them all (no second copy of the rows: the memory solve.memory_estimate
-        budgets), else in new arrays."""
+        """(t, y, rates, lam_max) of the rows in time order: the picked steps and the kept rows merged in place
+        in the step buffer where it holds them all (no second copy of the rows: the memory
+        solve.memory_estimate budgets), else in new arrays."""
         nfree, limit = int(self.iv[I_NFREE]), int(self.iv[I_LIMIT])
         pick = np.arange(nfree)
         if nfree > limit:
@@ -841,20 +854,20 @@ class _StepRows:
         n = self.fy.shape[1]
         xt = np.array([r[0] for r in self.fixed], float)
         xy = np.array([r[1] for r in self.fixed], float).reshape(-1, n)
-        xyp = np.array([r[2] for r in self.fixed], float).reshape(-1, n)
+        xr = np.array([r[2] for r in self.fixed], float).reshape(-1, S.N_RATES)
         xlam = np.array([r[3] for r in self.fixed], float)
         self.fixed = []
         m = len(pick) + len(xt)
         if m <= len(self.ft):
-            dest = (self.ft, self.fy, self.fyp, self.flam)
+            dest = (self.ft, self.fy, self.fr, self.flam)
         else:
-            dest = (np.empty(m), np.empty((m, n)), np.empty((m, n)), np.empty(m))
-        _merge_rows(self.ft, self.fy, self.fyp, self.flam, pick, xt, xy, xyp, xlam, *dest)
+            dest = (np.empty(m), np.empty((m, n)), np.empty((m, S.N_RATES)), np.empty(m))
+        _merge_rows(self.ft, self.fy, self.fr, self.flam, pick, xt, xy, xr, xlam, *dest)
         return tuple(a[:m] for a in dest)
 
 
 @njit(cache=True)
-def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
+def _merge_rows(ft, fy, fr, flam, pick, xt, xy, xr, xlam, dt, dy, dr, dlam):
     """The picked held steps to the front of ``d*`` (in order; ``d*`` may be the step buffer itself), then the
     kept rows ``x*`` merged in from the back by time (both sequences increase; no time is in both)."""
     m = len(pick)
@@ -862,17 +875,17 @@ def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
         k = pick[i]
         dt[i], dlam[i] = ft[k], flam[k]
         dy[i, :] = fy[k]
-        dyp[i, :] = fyp[k]
+        dr[i, :] = fr[k]
     i, j, k = m - 1, len(xt) - 1, m + len(xt) - 1
     while j >= 0:
         if i >= 0 and dt[i] > xt[j]:
             dt[k], dlam[k] = dt[i], dlam[i]
             dy[k, :] = dy[i]
-            dyp[k, :] = dyp[i]
+            dr[k, :] = dr[i]
             i -= 1
         else:
             dt[k], dlam[k] = xt[j], xlam[j]
             dy[k, :] = xy[j]
-            dyp[k, :] = xyp[j]
+            dr[k, :] = xr[j]
             j -= 1
         k -= 1

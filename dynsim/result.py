@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .solve import Solution
+from .solve import RATE_CHARGE, RATE_STRETCH, Solution, rates_of
 from .system import DeaSystem
 
 #: Output name -> description. Units are in the names.
@@ -88,7 +88,7 @@ class TransientResult:
             self._check_names([name])
             if self._table is None:  # the intermediates shared by the outputs, each computed once per result
                 sol = self.solution
-                self._table = self._outputs(sol.t, sol.y, sol.lam_max, sol.yp)
+                self._table = self._outputs(sol.t, sol.y, sol.lam_max, sol.rates)
             self._cache[name] = self._table[name]
         return self._cache[name]
 
@@ -117,14 +117,15 @@ class TransientResult:
     # -- evaluation ---------------------------------------------------------------------------------------
     def _evaluate(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, names: list[str],
                   Yp: np.ndarray | None = None) -> dict:
-        """Outputs ``names`` at the states ``Y`` (rows), vectorised over time, with derivatives ``Yp``.
+        """Outputs ``names`` at the states ``Y`` (rows), vectorised over time, with derivatives ``Yp`` (every
+        state's; the rows keep only their rates, :func:`dynsim.solve.row_rates`).
 
         The terminal current is the link current ``(v_s - v_1) / (R_s + r_1)`` of the residual, or, where the
         plan found that to be a small difference of kilovolt nodes (``plan.current_output``), the rate of the
         total charge ``C0 sum_j du_j/dt`` from ``Yp`` (Kirchhoff at the tab: the same current, without the
         cancellation)."""
         self._check_names(names)
-        table = self._outputs(t, Y, lam_max, Yp)
+        table = self._outputs(t, Y, lam_max, None if Yp is None else rates_of(self.system, Yp))
         return {n: table[n] for n in names}
 
     def _check_names(self, names: list[str]) -> None:
@@ -132,8 +133,9 @@ class TransientResult:
         if unknown:
             raise KeyError(f"unknown outputs {unknown}; available: {self.available()}")
 
-    def _outputs(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, Yp: np.ndarray | None) -> _Once:
-        """Every output at the states ``Y`` (rows) as a table that computes an output, and the intermediates
+    def _outputs(self, t: np.ndarray, Y: np.ndarray, lam_max: np.ndarray, rates: np.ndarray | None) -> _Once:
+        """Every output at the states ``Y`` (rows), with the rates of their derivatives ``rates`` (rows of
+        ``Solution.rates``: dlam/dt and sum_j du_j/dt), as a table that computes an output, and the intermediates
         it needs (the segment voltages, the stresses, the drive voltage...), on first use and keeps them:
         reading all outputs costs each intermediate once (issue 12 item 5). The blocks' functions take arrays
         as they take floats, so each is vectorised over time."""
@@ -169,8 +171,8 @@ class TransientResult:
         def i0(v):
             if sysm.circuit is not None:
                 return Y[:, sysm.port_indices[0]]
-            if Yp is not None and self.plan.current_output == "rate_of_charge":
-                return sysm.C0 * Yp[:, sysm.sU].sum(axis=1)
+            if rates is not None and self.plan.current_output == "rate_of_charge":
+                return sysm.C0 * rates[:, RATE_CHARGE]
             return sysm.port.current_at(v["vs"], v["line"]["V_tab"], v["r1"])[0]
 
         def rate(v):
@@ -180,7 +182,7 @@ class TransientResult:
                 return v["w"]
             if sysm.damped:
                 return (v["s_load"] + v["s_e"] - v["s_el"] - v["s_visc"]) / mech.c_d
-            return Yp[:, sysm.iL] if Yp is not None else np.full_like(v["lam"], np.nan)  # algebraic: IDA's y'
+            return rates[:, RATE_STRETCH] if rates is not None else np.full_like(v["lam"], np.nan)  # algebraic: IDA's y'
 
         recipes = {
             # intermediates

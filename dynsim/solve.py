@@ -4,7 +4,8 @@ failure policy.
 - The integration restarts at every drive (and prescribed-stretch) breakpoint: IDA's error control assumes a
   smooth residual inside each integration interval. Every interval edge is an output row. The breakpoints
   are generated lazily and the intervals taken one at a time (:func:`interval_edges`): no list of them.
-- Outputs, by default, are IDA's own accepted steps (its y and y' there), thinned uniformly in step index to
+- Outputs, by default, are IDA's own accepted steps (its y there, and of its y' only the rates the outputs
+  read: :func:`row_rates`, not a row of n derivatives), thinned uniformly in step index to
   at most ``max_outputs`` rows: IDA's steps are dense where the solution changes fast, so the rows resolve
   ringing, edges and a run that stops early. The start, every edge, every event and the stop are always
   rows. Given ``output_times``, the solution is returned there instead, interpolated by IDA itself (its
@@ -35,6 +36,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from . import kernel
 from .circuit import mna
@@ -49,11 +51,19 @@ MAX_BREAKPOINTS = 10**5
 #: Two times closer than this, relative to max(|t|, t_end), are the same time: IDA's root finding does not
 #: resolve them (its tolerance is ~100 ulp), and it refuses an output within ~4 ulp of its start.
 SAME_TIME = 1e3 * np.finfo(float).eps
-# Bytes per stored row and state: y and y' (2 x 8) held while integrating and once more when the
-# intervals are joined; per row and segment: the output evaluation's per-segment arrays (charge, voltage,
-# their product).
-_BYTES_PER_ROW_STATE = 32
+# Bytes per stored row and state: y (8) held while integrating and once more when the intervals are joined
+# (the step grid's buffer holds up to twice its rows instead); per row: the time, the remembered stretch and
+# the kept rates (RATE_*), twice; per row and segment: the per-segment arrays of
+# ``TransientResult.segment_voltages_V`` (charge, voltage, fractions).
+_BYTES_PER_ROW_STATE = 16
+_BYTES_PER_ROW = 16 * (2 + 2)
 _BYTES_PER_ROW_SEGMENT = 24
+#: The derivatives a row keeps of IDA's y' (the outputs need no more of it; y' of every state was half of
+#: a run's rows, 66 MB at N = 4096 with 2001 rows): column RATE_STRETCH is dlam/dt (the stretch rate of a
+#: film whose stretch is algebraic), RATE_CHARGE is sum_j du_j/dt (the terminal current as the rate of the
+#: total charge, C0 sum_j du_j/dt: dynsim/result.py).
+RATE_STRETCH, RATE_CHARGE = 0, 1
+N_RATES = 2
 
 
 @dataclass
@@ -79,13 +89,40 @@ class Event:
         return dict(self.__dict__)
 
 
+@njit(cache=True, nogil=True)
+def row_rates(yp, il: int, u0: int, u1: int, out) -> None:
+    """The rates a row keeps (``RATE_*``) of IDA's derivative ``yp`` [1/s, V/s] into ``out``: ``yp[il]`` and
+    ``sum(yp[u0:u1])``, summed in order. Every solve path reduces its rows with this one function, so the
+    paths' rates are equal to the bit where their y' is."""
+    out[RATE_STRETCH] = yp[il]
+    s = 0.0
+    for j in range(u0, u1):
+        s += yp[j]
+    out[RATE_CHARGE] = s
+
+
+@njit(cache=True, nogil=True)
+def _block_rates(YP, il: int, u0: int, u1: int, out) -> None:
+    for k in range(YP.shape[0]):
+        row_rates(YP[k], il, u0, u1, out[k])
+
+
+def rates_of(system: DeaSystem, yp: np.ndarray) -> np.ndarray:
+    """The kept rates (:func:`row_rates`) of one derivative row ``yp`` (shape (n,): returns (N_RATES,)) or of
+    rows (shape (k, n): returns (k, N_RATES))."""
+    YP = np.ascontiguousarray(np.atleast_2d(np.asarray(yp, float)))
+    out = np.empty((YP.shape[0], N_RATES))
+    _block_rates(YP, system.iL, system.sU.start, system.sU.stop, out)
+    return out[0] if np.ndim(yp) == 1 else out
+
+
 @dataclass
 class Solution:
     """The solution at the output rows (IDA's steps or the requested times) plus solver statistics."""
 
     t: np.ndarray
     y: np.ndarray
-    yp: np.ndarray
+    rates: np.ndarray  # (rows, N_RATES): the derivatives each row keeps of IDA's y' (RATE_*: row_rates)
     lam_max: np.ndarray  # remembered maximum stretch at each row
     events: list[Event] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
@@ -231,7 +268,7 @@ def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool =
     The breakpoints themselves cost nothing: they are generated lazily."""
     n, N = system.n, system.N
     return {"jacobian": newton_matrix_bytes(n, storage, system.K + 2, compiled),
-            "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW_SEGMENT * N)}
+            "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW + _BYTES_PER_ROW_SEGMENT * N)}
 
 
 def check_memory(system: DeaSystem, storage: str, rows: int, edges: int, limit_bytes: float,
@@ -326,13 +363,15 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 
 # -- output rows ------------------------------------------------------------------------------------------
 class _Rows:
-    """The output rows of a run, in time order: blocks (t, y, yp, lam_max) as IDA wrote them, and IDA's
-    steps offered one at a time, thinned uniformly in step index to at most ``limit`` of them: every step
-    is kept until twice the limit is held, then every other kept step is dropped and the stride doubles;
-    at the end ``limit`` of the held steps are picked evenly."""
+    """The output rows of a run, in time order: blocks (t, y, rates, lam_max) as IDA wrote them (the rates:
+    :func:`row_rates` of IDA's y'), and IDA's steps offered one at a time, thinned uniformly in step index to
+    at most ``limit`` of them: every step is kept until twice the limit is held, then every other kept step
+    is dropped and the stride doubles; at the end ``limit`` of the held steps are picked evenly. A step is
+    offered with IDA's whole y', reduced (``system``'s :func:`rates_of`) only if it is kept."""
 
-    def __init__(self, limit: int):
-        self.parts: list[tuple] = []  # (t[k], y[k, n], yp[k, n], lam_max[k], step index or -1)
+    def __init__(self, limit: int, system: DeaSystem | None = None):
+        self.system = system
+        self.parts: list[tuple] = []  # (t[k], y[k, n], rates[k, N_RATES], lam_max[k], step index or -1)
         self.between: list[tuple] = []  # rows that fall between earlier rows (flagged events of IDA's loop)
         self.limit, self.stride, self.count, self.free = max(int(limit), 0), 1, 0, 0
 
@@ -340,33 +379,36 @@ class _Rows:
     def last_t(self) -> float:
         return float(self.parts[-1][0][-1]) if self.parts else -math.inf
 
-    def add(self, t, y, yp, lam_max) -> None:
+    @staticmethod
+    def _row(t, y, rates, lam_max, index: int = -1) -> tuple:
+        return (np.array([t]), np.array(y, float)[None, :], np.array(rates, float)[None, :], np.array([lam_max]),
+                index)
+
+    def add(self, t, y, rates, lam_max) -> None:
         """A row that is always kept (start, edge, event, stop, requested time); a repeated time is kept once."""
         if t > self.last_t:
-            self.parts.append((np.array([t]), np.array(y, float)[None, :], np.array(yp, float)[None, :],
-                               np.array([lam_max]), -1))
+            self.parts.append(self._row(t, y, rates, lam_max))
 
-    def add_block(self, t, y, yp, lam_max) -> None:
+    def add_block(self, t, y, rates, lam_max) -> None:
         """Rows as IDA wrote them; a block that starts at the last row's time replaces that row (a single one)
         or drops its own first row."""
         if self.parts and len(t) and t[0] <= self.last_t:
             if len(self.parts[-1][0]) == 1 and self.parts[-1][4] < 0:
                 self.parts.pop()
             else:
-                t, y, yp, lam_max = t[1:], y[1:], yp[1:], lam_max[1:]
+                t, y, rates, lam_max = t[1:], y[1:], rates[1:], lam_max[1:]
         if len(t):
-            self.parts.append((t, y, yp, lam_max, -1))
+            self.parts.append((t, y, rates, lam_max, -1))
 
-    def add_between(self, t, y, yp, lam_max) -> None:
-        self.between.append((np.array([t]), np.array(y, float)[None, :], np.array(yp, float)[None, :],
-                             np.array([lam_max]), -1))
+    def add_between(self, t, y, rates, lam_max) -> None:
+        self.between.append(self._row(t, y, rates, lam_max))
 
     def offer(self, t, y, yp, lam_max) -> None:
-        """An accepted internal step: kept if its index falls on the stride."""
+        """An accepted internal step (IDA's y and y'): kept if its index falls on the stride."""
         self.count += 1
         if self.count % self.stride or t <= self.last_t:
             return
-        self.parts.append((np.array([t]), y[None, :].copy(), yp[None, :].copy(), np.array([lam_max]), self.count))
+        self.parts.append(self._row(t, y, rates_of(self.system, yp), lam_max, self.count))
         self.free += 1
         while self.free > 2 * self.limit and self.stride < 2**62:
             self.stride *= 2
@@ -374,6 +416,7 @@ class _Rows:
             self.free = sum(1 for p in self.parts if p[4] >= 0)
 
     def arrays(self):
+        """(t, y, rates, lam_max) of every row in time order."""
         if self.free > self.limit:
             free = [k for k, p in enumerate(self.parts) if p[4] >= 0]
             drop = set(free) - {free[i] for i in np.round(np.linspace(0, len(free) - 1, self.limit)).astype(int)}
@@ -533,8 +576,8 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         y = np.array(y0, float)
         yp = system.consistent_derivative(0.0, y)  # the algebraic states' rates too (dynsim.initial)
     log = _EventLog(system, names, g, dirs, policy, voltage_of, t_end)
-    rows = _Rows(max_outputs - n_edges if output_times is None else 0)
-    rows.add(0.0, y, yp, system.lam_max)
+    rows = _Rows(max_outputs - n_edges if output_times is None else 0, system)
+    rows.add(0.0, y, rates_of(system, yp), system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=None, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
     from sksundae.ida import IDA  # lazy: it imports scipy.optimize and scipy.sparse, ~0.4 s (issue 12 item 5)
@@ -566,7 +609,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
         stats["jacobian_evaluations"] += njev
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["step_attempts"] = last_t[1]
-    ts_arr, ys_arr, yps_arr, lmax_arr = rows.arrays()
+    ts_arr, ys_arr, rates_arr, lmax_arr = rows.arrays()
     stats["output_rows"] = len(ts_arr)
     if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):  # the sum: no array-sized temporary
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
@@ -575,7 +618,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
                           {"stretch": float(ys_arr[good, system.iL] + system.lam0)},
                           _drive_hint(system, (float(ts_arr[good]), float(ts_arr[bad]), last_t[0]))
                           or "the state left its physical domain; tighten rtol or check the events")
-    return Solution(ts_arr, ys_arr, yps_arr, lmax_arr, log.events, stats, log.stopped)
+    return Solution(ts_arr, ys_arr, rates_arr, lmax_arr, log.events, stats, log.stopped)
 
 
 def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, outs: np.ndarray, rows: _Rows,
@@ -600,13 +643,13 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
         # outputs inside this step: IDA's own interpolation (the solver may look back within its last step)
         while j < len(outs) and outs[j] <= t_new:
             o = _ida(solver.step, float(outs[j]), method="normal", tstop=b)
-            rows.add(float(o.t), o.y, o.yp, max(lam_max_before, o.y[system.iL] + system.lam0))
+            rows.add(float(o.t), o.y, rates_of(system, o.yp), max(lam_max_before, o.y[system.iL] + system.lam0))
             j += 1
         if hook:
             system.lam_max = max(system.lam_max, y[system.iL] + system.lam0)
         if res.status == 2:  # a root: IDA returns the state interpolated there (the step itself comes next)
             for t_ev, y_ev, yp_ev in log.take(res):
-                rows.add(t_ev, y_ev, yp_ev, system.lam_max)
+                rows.add(t_ev, y_ev, rates_of(system, yp_ev), system.lam_max)
             if log.stopped:
                 return y, res.yp, res.nfev, res.njev, steps
             continue
@@ -622,7 +665,7 @@ def _interval_stepping(solver, system: DeaSystem, a: float, b: float, y, yp, out
             raise _IdaFailure(-1, IDA_FLAGS[-1][1], t, np.array(y, float))
         t = t_new
         if t >= b:
-            rows.add(b, y, res.yp, system.lam_max)
+            rows.add(b, y, rates_of(system, res.yp), system.lam_max)
         elif keep_steps:
             rows.offer(t, y, res.yp, system.lam_max)
     return y, res.yp, res.nfev, res.njev, steps
@@ -670,10 +713,10 @@ def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: 
             if not res.success:
                 raise _IdaFailure.of(res)
             for t_ev, y_ev, yp_ev in log.take(res):
-                rows.add(t_ev, y_ev, yp_ev, system.lam_max)
+                rows.add(t_ev, y_ev, rates_of(system, yp_ev), system.lam_max)
             if res.status != 2 or log.stopped:
                 break
-        rows.add(float(res.t), res.y, res.yp, system.lam_max)
+        rows.add(float(res.t), res.y, rates_of(system, res.yp), system.lam_max)
         return res.y, res.yp, res.nfev, res.njev
     res = _ida(solver.solve, tspan, y, yp)
     if not res.success:
@@ -684,11 +727,12 @@ def _interval_batch(solver, system: DeaSystem, a: float, b: float, y, yp, outs: 
     if not keep.all():
         ts_, ys_, yps_ = ts_[keep], ys_[keep], yps_[keep]
     event_rows = log.take(res)
-    rows.add_block(ts_, ys_, yps_, np.full(len(ts_), system.lam_max))
+    # the rows keep their rates of y' (RATE_*), not y' itself
+    rows.add_block(ts_, ys_, rates_of(system, yps_), np.full(len(ts_), system.lam_max))
     for t_ev, y_ev, yp_ev in event_rows:  # flagged events between outputs (a stop event is IDA's last row)
         if t_ev not in ts_:
-            rows.add_between(t_ev, y_ev, yp_ev, system.lam_max)
-    return ys_[-1], yps_[-1], res.nfev, res.njev
+            rows.add_between(t_ev, y_ev, rates_of(system, yp_ev), system.lam_max)
+    return ys_[-1], yps_[-1].copy(), res.nfev, res.njev  # a copy: IDA's y' rows are not kept alive
 
 
 # -- failures -------------------------------------------------------------------------------------------

@@ -28,7 +28,7 @@ from .circuit.standalone import Scales, implied_controllers
 from .circuit.mna import FixedCapacitor
 from .errors import SolverError
 from .solve import (DEFAULT_MEMORY_LIMIT_BYTES, IDA_FLAGS, Event, Solution, Tolerances, _EVENT_TEXT, _failure, _ida,
-                    _IdaFailure, _jacfn_factory, _refuse_oversized, _Rows)
+                    _IdaFailure, _jacfn_factory, _refuse_oversized, _Rows, rates_of)
 from .system import DeaSystem
 
 
@@ -160,8 +160,8 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
         for k, (gk, d) in enumerate(zip(g(0.0, y), dirs)):
             if d != 0 and d * gk >= 0.0:
                 report(k, 0.0, y)
-    rows = _Rows(max_outputs if output_times is None else 0)
-    rows.add(0.0, y, yp, system.lam_max)
+    rows = _Rows(max_outputs if output_times is None else 0, system)
+    rows.add(0.0, y, rates_of(system, yp), system.lam_max)
     outs = None if output_times is None else np.asarray(output_times, float)
     j_out = 0 if outs is None else int(np.searchsorted(outs, 0.0, side="right"))
     edges = NextBreakpoint(system.iter_breakpoints(t_end), t_end)
@@ -186,7 +186,7 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                 if outs is not None:  # IDA's own interpolation inside the step just taken
                     while j_out < len(outs) and outs[j_out] <= t_new:
                         o = _ida(solver.step, float(outs[j_out]) - t0, method="normal", tstop=tau_stop)
-                        rows.add(float(outs[j_out]), o.y, o.yp, system.lam_max)
+                        rows.add(float(outs[j_out]), o.y, rates_of(system, o.yp), system.lam_max)
                         j_out += 1
                 stats["steps"] += t_new > t
                 t, y, yp = t_new, np.array(res.y), np.array(res.yp)
@@ -199,7 +199,7 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                     for k in np.nonzero(fired[n_ctl:])[0]:
                         report(int(k), t, y)
                     if stopped[0]:
-                        rows.add(t, y, yp, system.lam_max)
+                        rows.add(t, y, rates_of(system, yp), system.lam_max)
                         break
                     for m, a, b in zip(machines, bounds[:-1], bounds[1:]):
                         if fired[a:b].any() and m.on_roots(t, y, fired[a:b]):
@@ -229,7 +229,7 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
                                     f"hard breakdown in segment {j}: the channel did not clear within "
                                     f"{system.breakdown.clearing_time_s:g} s"))
             if bd.stop:
-                rows.add(t, y, yp, system.lam_max)
+                rows.add(t, y, rates_of(system, yp), system.lam_max)
                 stopped[0] = True
                 break
             if changed:
@@ -238,25 +238,25 @@ def integrate_switched(system: DeaSystem, t_end: float, tol: Tolerances, storage
             raise SolverError(f"more than {max_transitions} controller transitions", t, rt.states(),
                               "a chattering controller: widen its hysteresis band or check its guards")
         if stop_when is not None and rt is not None and any(stop_when(tr) for tr in rt.log[n_before:]):
-            rows.add(t, y, yp, system.lam_max)
+            rows.add(t, y, rates_of(system, yp), system.lam_max)
             break
         if t < t_end:
             y = _settled(system, rt, t, y)
             yp = system.consistent_derivative(t, y)
             stats["restarts"] += 1
             if changed:
-                rows.add(t, y, yp, system.lam_max)  # the state after the switching
+                rows.add(t, y, rates_of(system, yp), system.lam_max)  # the state after the switching
         else:
-            rows.add(t, y, yp, system.lam_max)
+            rows.add(t, y, rates_of(system, yp), system.lam_max)
     stats.update(transitions=len(rt.log) if rt else 0, wall_time_s=time.perf_counter() - wall0,
                  step_attempts=counter[1])
     if bd is not None:
         stats["breakdown_spikes"] = len(bd.spikes)
-    ts, ys, yps, lmax = rows.arrays()
+    ts, ys, rates, lmax = rows.arrays()
     stats["output_rows"] = len(ts)
     if not np.all(np.isfinite(ys)):
         bad = int(np.argmax(~np.all(np.isfinite(ys), axis=1)))
         raise SolverError("the solution became non-finite", float(ts[bad]), rt.states() if rt else {},
                           "a switch opened an inductor without a path for its current")
-    return Solution(ts, ys, yps, lmax, events, stats, stopped[0] or t < t_end * (1 - 1e-12),
+    return Solution(ts, ys, rates, lmax, events, stats, stopped[0] or t < t_end * (1 - 1e-12),
                     rt.switch_log() if rt else {}, bd.report() if bd is not None else None)

@@ -55,7 +55,7 @@ def assert_identical(ref: solve.Solution, direct: solve.Solution):
     assert direct.y.shape == ref.y.shape
     np.testing.assert_array_equal(direct.t, ref.t)
     np.testing.assert_array_equal(direct.y, ref.y)
-    np.testing.assert_array_equal(direct.yp, ref.yp)
+    np.testing.assert_array_equal(direct.rates, ref.rates)  # the rows keep these of y' (solve.row_rates)
     np.testing.assert_array_equal(direct.lam_max, ref.lam_max)
     assert [e.to_dict() for e in direct.events] == [e.to_dict() for e in ref.events]
     assert direct.stopped_early == ref.stopped_early
