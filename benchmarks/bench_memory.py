@@ -3,9 +3,11 @@
     PYTHONPATH=. .venv/bin/python benchmarks/bench_memory.py                      # N = 4096 and 16384
     PYTHONPATH=. .venv/bin/python benchmarks/bench_memory.py --N 4096 --solvers compiled --points 2001 2
     PYTHONPATH=. .venv/bin/python benchmarks/bench_memory.py --N 16384 --limit 1e10    # past the memory guard
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_memory.py --N 4096 --solvers compiled --grid steps
 
 Each case is a new interpreter that imports dynsim, builds ``Simulation`` of the reference scene
-(benchmarks/reference.py: rtol 1e-6, 2001 uniform outputs, ledger and events off) with N segments, runs it on
+(benchmarks/reference.py: rtol 1e-6, 2001 uniform outputs or ``--grid steps``, ledger and events off) with N
+segments, runs it on
 one path (``solver="compiled"`` or ``"scikit"``) and reads every output (``result[name]`` for
 ``result.available()``). It reports the peak resident set (``getrusage(RUSAGE_SELF).ru_maxrss``, which only
 grows) after each stage, so each figure is the peak up to and including that stage, and the wall time of the
@@ -30,13 +32,14 @@ warnings.simplefilter("ignore")
 sys.path.insert(0, "benchmarks")
 def peak():  # MB
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-N, solver, points, limit = int(sys.argv[1]), sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+N, solver, points, limit, grid = int(sys.argv[1]), sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 import numpy as np
 from reference import reference_scene
 from dynsim.simulation import Simulation
 from dynsim.errors import SceneError
 out = {"imports": peak()}
-sim = Simulation(reference_scene(N, 1e-6).replace(analysis={"output_points": points, "memory_limit_bytes": limit}))
+sim = Simulation(reference_scene(N, 1e-6).replace(analysis={"output_points": points, "memory_limit_bytes": limit,
+                                                             "output_grid": grid}))
 out["simulation"] = peak()
 t0 = time.perf_counter()
 try:
@@ -57,8 +60,8 @@ print(json.dumps(out))
 """
 
 
-def measure(N: int, solver: str, points: int, limit: float, timeout: float) -> dict:
-    p = subprocess.run([sys.executable, "-c", CHILD, str(N), solver, str(points), str(limit)], capture_output=True,
+def measure(N: int, solver: str, points: int, limit: float, timeout: float, grid: str = "uniform") -> dict:
+    p = subprocess.run([sys.executable, "-c", CHILD, str(N), solver, str(points), str(limit), grid], capture_output=True,
                        text=True, cwd=ROOT,
                        timeout=timeout, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     if p.returncode != 0:
@@ -73,6 +76,9 @@ def main() -> None:
     ap.add_argument("--points", type=int, nargs="*", default=[2001], help="analysis.output_points")
     ap.add_argument("--limit", type=float, default=2**31, help="analysis.memory_limit_bytes [B]")
     ap.add_argument("--timeout", type=float, default=300.0)
+    ap.add_argument("--grid", default="uniform", choices=("uniform", "steps"),
+                    help="analysis.output_grid (the reference scene's is uniform; the step grid holds up to twice "
+                         "its rows while it runs, to pick them evenly at the end)")
     a = ap.parse_args()
     print("| N | states | outputs | path | after imports [MB] | after Simulation() [MB] | after run [MB] | after "
           "reading every output [MB] | rows stored (y, rates) [MB] | run [s] | run + outputs [s] |")
@@ -80,7 +86,7 @@ def main() -> None:
     for N in a.N:
         for points in a.points:
             for solver in a.solvers:
-                r = measure(N, solver, points, a.limit, a.timeout)
+                r = measure(N, solver, points, a.limit, a.timeout, a.grid)
                 if "error" in r or "refused" in r:
                     print(f"| {N} | | {points} | {solver} | {r.get('imports', 0):.0f} | {r.get('simulation', 0):.0f} | "
                           f"{r.get('error') or 'refused: ' + r['refused']} | | | | |", flush=True)
