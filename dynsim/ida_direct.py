@@ -351,47 +351,119 @@ def _drive_outputs(fn, mem, tout, k, Y, R, yp, vy, vyp, tret, il, u0, u1):
 
 
 # the stepping loop's state: int64 iv[...] and float64 fv[...] slots
-(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WLIMIT, I_REPEATS, I_J) = range(8)
+(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WLIMIT, I_REPEATS, I_J, I_CURSOR, I_HEAD, I_TAIL) = range(11)
 (F_T, F_LASTFIX, F_WINDOW) = range(3)
 RC_STALLED, RC_TOO_MUCH_WORK = -1001, -1002  # the loop's own failures (solve._interval_stepping's)
-_STRIDE_CAP = 2**62
+#: Slots of the step buffer beyond the held steps and the edges, for the other kept rows (events, a stop):
+#: more of them are merged into new arrays.
+_SPARE_ROWS = 16
 
 
 @njit(cache=True, nogil=True)
-def _last_row_time(fv, ft, nfree):
-    return max(fv[F_LASTFIX], ft[nfree - 1]) if nfree > 0 else fv[F_LASTFIX]
+def _last_row_time(fv, ft, iv):
+    return max(fv[F_LASTFIX], ft[iv[I_TAIL]]) if iv[I_NFREE] > 0 else fv[F_LASTFIX]
 
 
 @njit(cache=True, nogil=True)
-def _offer(t, y, yp, lam, ft, fy, fr, flam, fidx, iv, fv, il, u0, u1):
-    """``solve._Rows.offer`` on preallocated arrays: an accepted step is held (its y, and the rates of its y'
-    that a row keeps: ``solve.row_rates``) if its index falls on the stride; above twice the limit every other
-    held step is dropped and the stride doubles."""
+def _odd_row(fidx, nxt, iv):
+    """``solve._Rows._odd_row``: the slot of the earliest held step whose index is an odd multiple of the
+    stride, the stride doubled while there is none; -1 where that is the new step itself. The held steps are a
+    list linked in time order (``nxt``); ``iv[I_CURSOR]`` is the last slot known to hold none (-1: none
+    checked), so that each step is checked once per stride."""
+    while True:
+        s = iv[I_STRIDE]
+        k = iv[I_HEAD] if iv[I_CURSOR] < 0 else nxt[iv[I_CURSOR]]
+        while k >= 0:
+            if (fidx[k] // s) % 2 == 1:
+                return k
+            iv[I_CURSOR] = k
+            k = nxt[k]
+        if (iv[I_COUNT] // s) % 2 == 1:
+            return -1
+        iv[I_STRIDE] = 2 * s
+        iv[I_CURSOR] = -1
+
+
+@njit(cache=True, nogil=True)
+def _offer(t, y, yp, lam, ft, fy, fr, flam, fidx, links, iv, fv, il, u0, u1):
+    """``solve._Rows.offer`` on preallocated slots: an accepted step on the stride is held (its y, and the rates
+    of its y' that a row keeps: ``solve.row_rates``) in a free slot; with ``limit`` held, the earliest held
+    step on an odd multiple of the stride gives up its slot (:func:`_odd_row`). ``links`` (2, slots) links
+    the held slots in time order (next, previous; -1 at the ends)."""
     iv[I_COUNT] += 1
     nfree = iv[I_NFREE]
-    if iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, nfree):
+    if iv[I_LIMIT] == 0 or iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, iv):
         return
-    ft[nfree], flam[nfree], fidx[nfree] = t, lam, iv[I_COUNT]
-    fy[nfree, :] = y
-    S.row_rates(yp, il, u0, u1, fr[nfree])
-    nfree += 1
-    while nfree > 2 * iv[I_LIMIT] and iv[I_STRIDE] < _STRIDE_CAP:
-        iv[I_STRIDE] *= 2
-        kept = 0
-        for k in range(nfree):
-            if fidx[k] % iv[I_STRIDE] == 0:
-                if kept != k:
-                    ft[kept], flam[kept], fidx[kept] = ft[k], flam[k], fidx[k]
-                    fy[kept, :] = fy[k]
-                    fr[kept, :] = fr[k]
-                kept += 1
-        nfree = kept
-    iv[I_NFREE] = nfree
+    nxt, prv = links[0], links[1]
+    if nfree == iv[I_LIMIT]:
+        slot = _odd_row(fidx, nxt, iv)
+        if slot < 0:
+            return
+        p, q = prv[slot], nxt[slot]
+        if p >= 0:
+            nxt[p] = q
+        else:
+            iv[I_HEAD] = q
+        if q >= 0:
+            prv[q] = p
+        else:
+            iv[I_TAIL] = p
+        nfree -= 1
+    else:
+        slot = nfree
+    tail = iv[I_TAIL] if nfree > 0 else -1
+    prv[slot], nxt[slot] = tail, -1
+    if tail >= 0:
+        nxt[tail] = slot
+    else:
+        iv[I_HEAD] = slot
+    iv[I_TAIL] = slot
+    ft[slot], flam[slot], fidx[slot] = t, lam, iv[I_COUNT]
+    fy[slot, :] = y
+    S.row_rates(yp, il, u0, u1, fr[slot])
+    iv[I_NFREE] = nfree + 1
 
 
 @njit(cache=True, nogil=True)
-def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, orates, olam, ft, fy, fr, flam, fidx, iv, fv,
-                 recent, scal, il, u0, u1, hook, keep):
+def _to_time_order(links, iv, ft, fy, fr, flam, fidx):
+    """Permute the held slots in place into their time order (the linked list from ``iv[I_HEAD]``), cycle by
+    cycle with one row of scratch: the step buffer is not copied. Returns the number held."""
+    nfree = iv[I_NFREE]
+    order = np.empty(nfree, np.int64)
+    k = iv[I_HEAD]
+    for i in range(nfree):
+        order[i] = k
+        k = links[0, k]
+    done = np.zeros(nfree, np.bool_)
+    ty, tr = np.empty(fy.shape[1]), np.empty(fr.shape[1])
+    for i in range(nfree):
+        if done[i]:
+            continue
+        if order[i] == i:
+            done[i] = True
+            continue
+        tt, tl, ti = ft[i], flam[i], fidx[i]
+        ty[:] = fy[i]
+        tr[:] = fr[i]
+        j = i
+        while True:
+            src = order[j]
+            done[j] = True
+            if src == i:
+                ft[j], flam[j], fidx[j] = tt, tl, ti
+                fy[j, :] = ty
+                fr[j, :] = tr
+                break
+            ft[j], flam[j], fidx[j] = ft[src], flam[src], fidx[src]
+            fy[j, :] = fy[src]
+            fr[j, :] = fr[src]
+            j = src
+    return nfree
+
+
+@njit(cache=True, nogil=True)
+def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, orates, olam, ft, fy, fr, flam, fidx, links,
+                 iv, fv, recent, scal, il, u0, u1, hook, keep):
     """``solve._interval_stepping`` in compiled code: IDA_ONE_STEP towards the stop time ``b``, each step into
     ``ys``, ``yps``; the outputs ``outs`` inside a step interpolated by IDA (IDA_NORMAL) into rows of ``oy``,
     their y' into the scratch ``oyp`` and its kept rates into rows of ``orates`` (``iv[I_J]`` the next); the
@@ -436,7 +508,7 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, orates, olam
         if t_new >= b:
             return flag
         if keep:
-            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fr, flam, fidx, iv, fv, il, u0, u1)
+            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fr, flam, fidx, links, iv, fv, il, u0, u1)
 
 
 # -- the user-data table -----------------------------------------------------------------------------------
@@ -663,7 +735,9 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
         y = np.array(y0, float)
         yp = system.consistent_derivative(0.0, y)
     log = S._EventLog(system, names, g, dirs, policy, voltage_of, t_end)
-    rows = _StepRows(system.n, max_outputs - n_edges if output_times is None else 0) if stepping else S._Rows(0)
+    # the step buffer has room for the edges too (each a kept row), so that the rows are merged in place
+    rows = (_StepRows(system.n, max_outputs - n_edges if output_times is None else 0, n_edges + _SPARE_ROWS)
+            if stepping else S._Rows(0))
     rows.add(0.0, y, S.rates_of(system, yp), system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
@@ -795,7 +869,8 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     j_done = 0
     while True:
         flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, orates, olam,
-                            rows.ft, rows.fy, rows.fr, rows.flam, rows.fidx, iv, fv, recent, ud.scal, system.iL,
+                            rows.ft, rows.fy, rows.fr, rows.flam, rows.fidx, rows.links, iv, fv, recent, ud.scal,
+                            system.iL,
                             system.sU.start, system.sU.stop, hook, keep_steps)
         system.lam_max = float(ud.scal[K.S_LAM_MAX])  # the Python side (restarts, events) sees the memory
         for j in range(j_done, int(iv[I_J])):
@@ -822,35 +897,35 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
 
 class _StepRows:
     """``solve._Rows`` of the stepping path: the rows always kept (start, edges, events, outputs) in a list,
-    IDA's accepted steps in preallocated arrays that :func:`_offer` thins in compiled code (at most
-    ``2 limit + 1`` held: y and the kept rates of y', ``solve.row_rates``); :meth:`arrays` picks ``limit`` of
-    them evenly and merges, as ``_Rows.arrays``."""
+    IDA's accepted steps in ``limit`` preallocated slots that :func:`_offer` fills and frees in compiled code
+    (y and the kept rates of y', ``solve.row_rates``), ``spare`` more for the kept rows to be merged into in
+    place; :meth:`arrays` merges, as ``_Rows.arrays``. The buffer holds the rows once: at N = 4096 with 2001
+    rows, 63 MB."""
 
-    def __init__(self, n: int, limit: int):
+    def __init__(self, n: int, limit: int, spare: int = 0):
         limit = max(int(limit), 0)
-        cap = 2 * limit + 1
+        cap = max(limit + max(int(spare), 0), 1)
         self.fixed: list[tuple] = []
         self.ft, self.flam, self.fidx = np.empty(cap), np.empty(cap), np.zeros(cap, np.int64)
+        self.links = np.full((2, cap), -1, np.int64)  # the held slots linked in time order (_offer)
         self.fy, self.fr = np.empty((cap, n)), np.empty((cap, S.N_RATES))
-        self.iv, self.fv = np.zeros(8, np.int64), np.zeros(3)
+        self.iv, self.fv = np.zeros(11, np.int64), np.zeros(3)
         self.recent = None  # the step budget's ring (_interval_stepping)
         self.iv[I_STRIDE], self.iv[I_LIMIT] = 1, limit
+        self.iv[I_CURSOR] = self.iv[I_HEAD] = self.iv[I_TAIL] = -1
         self.fv[F_LASTFIX] = -np.inf
 
     def add(self, t, y, rates, lam_max) -> None:
         """A row always kept; one at or before the last row's time is not (``_Rows.add``)."""
-        if t > _last_row_time(self.fv, self.ft, int(self.iv[I_NFREE])):
+        if t > _last_row_time(self.fv, self.ft, self.iv):
             self.fixed.append((t, np.array(y, float), np.array(rates, float), lam_max))
             self.fv[F_LASTFIX] = t
 
     def arrays(self):
-        """(t, y, rates, lam_max) of the rows in time order: the picked steps and the kept rows merged in place
-        in the step buffer where it holds them all (no second copy of the rows: the memory
-        solve.memory_estimate budgets), else in new arrays."""
-        nfree, limit = int(self.iv[I_NFREE]), int(self.iv[I_LIMIT])
-        pick = np.arange(nfree)
-        if nfree > limit:
-            pick = np.unique(np.round(np.linspace(0, nfree - 1, limit)).astype(np.int64))
+        """(t, y, rates, lam_max) of the rows in time order: the held steps put in time order in place and the
+        kept rows merged in from the back, in the step buffer where it holds them all (no second copy of the
+        rows: the memory solve.memory_estimate budgets), else in new arrays."""
+        pick = np.arange(_to_time_order(self.links, self.iv, self.ft, self.fy, self.fr, self.flam, self.fidx))
         n = self.fy.shape[1]
         xt = np.array([r[0] for r in self.fixed], float)
         xy = np.array([r[1] for r in self.fixed], float).reshape(-1, n)

@@ -51,8 +51,8 @@ MAX_BREAKPOINTS = 10**5
 #: Two times closer than this, relative to max(|t|, t_end), are the same time: IDA's root finding does not
 #: resolve them (its tolerance is ~100 ulp), and it refuses an output within ~4 ulp of its start.
 SAME_TIME = 1e3 * np.finfo(float).eps
-# Bytes per stored row and state: y (8) held while integrating and once more when the intervals are joined
-# (the step grid's buffer holds up to twice its rows instead); per row: the time, the remembered stretch and
+# Bytes per stored row and state: y (8) held while integrating and once more when the rows are joined (the
+# compiled step grid merges them in place in its buffer); per row: the time, the remembered stretch and
 # the kept rates (RATE_*), twice; per row and segment: the per-segment arrays of
 # ``TransientResult.segment_voltages_V`` (charge, voltage, fractions).
 _BYTES_PER_ROW_STATE = 16
@@ -365,15 +365,18 @@ def _jacfn_factory(system: DeaSystem, storage: str):
 class _Rows:
     """The output rows of a run, in time order: blocks (t, y, rates, lam_max) as IDA wrote them (the rates:
     :func:`row_rates` of IDA's y'), and IDA's steps offered one at a time, thinned uniformly in step index to
-    at most ``limit`` of them: every step is kept until twice the limit is held, then every other kept step
-    is dropped and the stride doubles; at the end ``limit`` of the held steps are picked evenly. A step is
-    offered with IDA's whole y', reduced (``system``'s :func:`rates_of`) only if it is kept."""
+    at most ``limit`` of them, holding no more than that: a step is kept if its index is a multiple of the
+    stride; with ``limit`` held, the earliest held step on an odd multiple of the stride goes (the run's
+    older part thins first, to twice the stride), and once none is left the stride doubles. The steps kept
+    are ``stride`` or ``2 stride`` apart. A step is offered with IDA's whole y', reduced (``system``'s
+    :func:`rates_of`) only if it is kept."""
 
     def __init__(self, limit: int, system: DeaSystem | None = None):
         self.system = system
         self.parts: list[tuple] = []  # (t[k], y[k, n], rates[k, N_RATES], lam_max[k], step index or -1)
         self.between: list[tuple] = []  # rows that fall between earlier rows (flagged events of IDA's loop)
         self.limit, self.stride, self.count, self.free = max(int(limit), 0), 1, 0, 0
+        self.cursor = 0  # the parts before it hold no step on an odd multiple of the stride
 
     @property
     def last_t(self) -> float:
@@ -395,6 +398,7 @@ class _Rows:
         if self.parts and len(t) and t[0] <= self.last_t:
             if len(self.parts[-1][0]) == 1 and self.parts[-1][4] < 0:
                 self.parts.pop()
+                self.cursor = min(self.cursor, len(self.parts))
             else:
                 t, y, rates, lam_max = t[1:], y[1:], rates[1:], lam_max[1:]
         if len(t):
@@ -404,24 +408,37 @@ class _Rows:
         self.between.append(self._row(t, y, rates, lam_max))
 
     def offer(self, t, y, yp, lam_max) -> None:
-        """An accepted internal step (IDA's y and y'): kept if its index falls on the stride."""
+        """An accepted internal step (IDA's y and y'): kept if its index falls on the stride, in the place of
+        the earliest held step on an odd multiple of the stride when ``limit`` are held (:meth:`_odd_row`)."""
         self.count += 1
-        if self.count % self.stride or t <= self.last_t:
+        if not self.limit or self.count % self.stride or t <= self.last_t:
             return
+        if self.free == self.limit:
+            k = self._odd_row()
+            if k is None:
+                return
+            self.parts.pop(k)
+            self.free -= 1
         self.parts.append(self._row(t, y, rates_of(self.system, yp), lam_max, self.count))
         self.free += 1
-        while self.free > 2 * self.limit and self.stride < 2**62:
-            self.stride *= 2
-            self.parts = [p for p in self.parts if p[4] < 0 or p[4] % self.stride == 0]
-            self.free = sum(1 for p in self.parts if p[4] >= 0)
+
+    def _odd_row(self) -> int | None:
+        """The position of the earliest held step whose index is an odd multiple of the stride, the stride
+        doubled while there is none; None where that is the step being offered."""
+        while True:
+            s = self.stride
+            for k in range(self.cursor, len(self.parts)):
+                index = self.parts[k][4]
+                if index >= 0 and (index // s) % 2 == 1:
+                    self.cursor = k
+                    return k
+            if (self.count // s) % 2 == 1:
+                self.cursor = len(self.parts)
+                return None
+            self.stride, self.cursor = 2 * s, 0
 
     def arrays(self):
         """(t, y, rates, lam_max) of every row in time order."""
-        if self.free > self.limit:
-            free = [k for k, p in enumerate(self.parts) if p[4] >= 0]
-            drop = set(free) - {free[i] for i in np.round(np.linspace(0, len(free) - 1, self.limit)).astype(int)}
-            self.parts = [p for k, p in enumerate(self.parts) if k not in drop]
-            self.free = self.limit
         parts = self.parts + self.between
         if len(parts) == 1:  # one block (the common uniform case) as IDA wrote it: no copy
             return parts[0][:4]
