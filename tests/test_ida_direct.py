@@ -323,3 +323,28 @@ def test_memory_is_flat_over_repeated_solves():
             D.integrate(*args, **kw)
         gc.collect()
         assert rss_mb() - before < 3.0  # a leaked IDA memory per solve is about 10 MB here
+
+
+def test_the_step_grid_holds_its_rows_once_while_it_runs():
+    """Issue 12's memory target: a run on the step grid with many more IDA steps than rows (vhb_sine, N = 1000:
+    ~4300 steps for 400 rows) allocates the rows once, y and the rates a row keeps of y' (solve.row_rates), not
+    y' of every state nor a second buffer of steps to pick from at the end. The old buffer (every step on the
+    stride until twice the rows were held) allocated 2.3x the rows' bytes here; the buffer of output_points
+    slots measures 1.34x (the rest: the run's other arrays)."""
+    import tracemalloc
+
+    sc = Scene.from_toml(SCENES / "vhb_sine.toml").replace(analysis={"segments": 1000, "output_points": 400})
+    sim = Simulation(sc)
+    sim.run()  # compiled once
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        r = sim.run()
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    assert r.stats["solver"] == "compiled" and r.stats["steps"] > 5 * len(r.t) and len(r.t) == 400
+    assert r.solution.rates.shape == (400, solve.N_RATES)
+    row_bytes = len(r.t) * sim.system.n * 8
+    assert peak < 1.6 * row_bytes, peak / row_bytes
