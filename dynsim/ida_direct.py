@@ -360,17 +360,21 @@ def _set_array_pointer(typingctx, addr, data, v):
 
 
 @njit(cache=True, nogil=True)
-def _drive_outputs(fn, mem, tout, k, Y, YP, vy, vyp, tret):
-    """IDASolve NORMAL to each ``tout[k:]``, the result written straight into rows ``k..`` of ``Y``, ``YP``
-    (the output vectors' data pointers are moved onto each row). Returns (next row, last flag): it stops
-    after the last output, at a stop time, at a root (the row holds the root state) and at a failure."""
+def _drive_outputs(fn, mem, tout, k, Y, R, yp, vy, vyp, tret, il, u0, u1):
+    """IDASolve NORMAL to each ``tout[k:]``, the state written straight into row ``k..`` of ``Y`` (the output
+    vector's data pointer is moved onto each row), y' into the scratch ``yp`` and its kept rates
+    (``solve.row_rates``) into row ``k`` of ``R``. Returns (next row, last flag): it stops after the last
+    output, at a stop time, at a root (the row holds the root state) and at a failure."""
     n = Y.shape[1]
     flag = 0
+    _set_array_pointer(fn[1], yp.ctypes.data, vyp)
     while k < len(tout):
         _set_array_pointer(fn[1], Y.ctypes.data + 8 * n * k, vy)
-        _set_array_pointer(fn[1], YP.ctypes.data + 8 * n * k, vyp)
         flag = _ida_solve(fn[0], mem, tout[k], tret.ctypes.data, vy, vyp, 1)
-        if flag < 0 or flag == 2:
+        if flag < 0:
+            return k, flag
+        S.row_rates(yp, il, u0, u1, R[k])
+        if flag == 2:
             return k, flag
         k += 1
         if flag == 1:
@@ -379,49 +383,123 @@ def _drive_outputs(fn, mem, tout, k, Y, YP, vy, vyp, tret):
 
 
 # the stepping loop's state: int64 iv[...] and float64 fv[...] slots
-(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WLIMIT, I_REPEATS, I_J) = range(8)
+(I_COUNT, I_STRIDE, I_NFREE, I_LIMIT, I_STEPS, I_WLIMIT, I_REPEATS, I_J, I_CURSOR, I_HEAD, I_TAIL) = range(11)
 (F_T, F_LASTFIX, F_WINDOW) = range(3)
 RC_STALLED, RC_TOO_MUCH_WORK = -1001, -1002  # the loop's own failures (solve._interval_stepping's)
-_STRIDE_CAP = 2**62
+#: Slots of the step buffer beyond the held steps and the edges, for the other kept rows (events, a stop):
+#: more of them are merged into new arrays.
+_SPARE_ROWS = 16
 
 
 @njit(cache=True, nogil=True)
-def _last_row_time(fv, ft, nfree):
-    return max(fv[F_LASTFIX], ft[nfree - 1]) if nfree > 0 else fv[F_LASTFIX]
+def _last_row_time(fv, ft, iv):
+    return max(fv[F_LASTFIX], ft[iv[I_TAIL]]) if iv[I_NFREE] > 0 else fv[F_LASTFIX]
 
 
 @njit(cache=True, nogil=True)
-def _offer(t, y, yp, lam, ft, fy, fyp, flam, fidx, iv, fv):
-    """``solve._Rows.offer`` on preallocated arrays: an accepted step is held if its index falls on the stride;
-    above twice the limit every other held step is dropped and the stride doubles."""
+def _odd_row(fidx, nxt, iv):
+    """``solve._Rows._odd_row``: the slot of the earliest held step whose index is an odd multiple of the
+    stride, the stride doubled while there is none; -1 where that is the new step itself. The held steps are a
+    list linked in time order (``nxt``); ``iv[I_CURSOR]`` is the last slot known to hold none (-1: none
+    checked), so that each step is checked once per stride."""
+    while True:
+        s = iv[I_STRIDE]
+        k = iv[I_HEAD] if iv[I_CURSOR] < 0 else nxt[iv[I_CURSOR]]
+        while k >= 0:
+            if (fidx[k] // s) % 2 == 1:
+                return k
+            iv[I_CURSOR] = k
+            k = nxt[k]
+        if (iv[I_COUNT] // s) % 2 == 1:
+            return -1
+        iv[I_STRIDE] = 2 * s
+        iv[I_CURSOR] = -1
+
+
+@njit(cache=True, nogil=True)
+def _offer(t, y, yp, lam, ft, fy, fr, flam, fidx, links, iv, fv, il, u0, u1):
+    """``solve._Rows.offer`` on preallocated slots: an accepted step on the stride is held (its y, and the rates
+    of its y' that a row keeps: ``solve.row_rates``) in a free slot; with ``limit`` held, the earliest held
+    step on an odd multiple of the stride gives up its slot (:func:`_odd_row`). ``links`` (2, slots) links
+    the held slots in time order (next, previous; -1 at the ends)."""
     iv[I_COUNT] += 1
     nfree = iv[I_NFREE]
-    if iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, nfree):
+    if iv[I_LIMIT] == 0 or iv[I_COUNT] % iv[I_STRIDE] != 0 or t <= _last_row_time(fv, ft, iv):
         return
-    ft[nfree], flam[nfree], fidx[nfree] = t, lam, iv[I_COUNT]
-    fy[nfree, :] = y
-    fyp[nfree, :] = yp
-    nfree += 1
-    while nfree > 2 * iv[I_LIMIT] and iv[I_STRIDE] < _STRIDE_CAP:
-        iv[I_STRIDE] *= 2
-        kept = 0
-        for k in range(nfree):
-            if fidx[k] % iv[I_STRIDE] == 0:
-                if kept != k:
-                    ft[kept], flam[kept], fidx[kept] = ft[k], flam[k], fidx[k]
-                    fy[kept, :] = fy[k]
-                    fyp[kept, :] = fyp[k]
-                kept += 1
-        nfree = kept
-    iv[I_NFREE] = nfree
+    nxt, prv = links[0], links[1]
+    if nfree == iv[I_LIMIT]:
+        slot = _odd_row(fidx, nxt, iv)
+        if slot < 0:
+            return
+        p, q = prv[slot], nxt[slot]
+        if p >= 0:
+            nxt[p] = q
+        else:
+            iv[I_HEAD] = q
+        if q >= 0:
+            prv[q] = p
+        else:
+            iv[I_TAIL] = p
+        nfree -= 1
+    else:
+        slot = nfree
+    tail = iv[I_TAIL] if nfree > 0 else -1
+    prv[slot], nxt[slot] = tail, -1
+    if tail >= 0:
+        nxt[tail] = slot
+    else:
+        iv[I_HEAD] = slot
+    iv[I_TAIL] = slot
+    ft[slot], flam[slot], fidx[slot] = t, lam, iv[I_COUNT]
+    fy[slot, :] = y
+    S.row_rates(yp, il, u0, u1, fr[slot])
+    iv[I_NFREE] = nfree + 1
 
 
 @njit(cache=True, nogil=True)
-def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy, fyp, flam, fidx, iv, fv,
-                 recent, scal, il, hook, keep):
+def _to_time_order(links, iv, ft, fy, fr, flam, fidx):
+    """Permute the held slots in place into their time order (the linked list from ``iv[I_HEAD]``), cycle by
+    cycle with one row of scratch: the step buffer is not copied. Returns the number held."""
+    nfree = iv[I_NFREE]
+    order = np.empty(nfree, np.int64)
+    k = iv[I_HEAD]
+    for i in range(nfree):
+        order[i] = k
+        k = links[0, k]
+    done = np.zeros(nfree, np.bool_)
+    ty, tr = np.empty(fy.shape[1]), np.empty(fr.shape[1])
+    for i in range(nfree):
+        if done[i]:
+            continue
+        if order[i] == i:
+            done[i] = True
+            continue
+        tt, tl, ti = ft[i], flam[i], fidx[i]
+        ty[:] = fy[i]
+        tr[:] = fr[i]
+        j = i
+        while True:
+            src = order[j]
+            done[j] = True
+            if src == i:
+                ft[j], flam[j], fidx[j] = tt, tl, ti
+                fy[j, :] = ty
+                fr[j, :] = tr
+                break
+            ft[j], flam[j], fidx[j] = ft[src], flam[src], fidx[src]
+            fy[j, :] = fy[src]
+            fr[j, :] = fr[src]
+            j = src
+    return nfree
+
+
+@njit(cache=True, nogil=True)
+def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, orates, olam, ft, fy, fr, flam, fidx, links,
+                 iv, fv, recent, scal, il, u0, u1, hook, keep):
     """``solve._interval_stepping`` in compiled code: IDA_ONE_STEP towards the stop time ``b``, each step into
     ``ys``, ``yps``; the outputs ``outs`` inside a step interpolated by IDA (IDA_NORMAL) into rows of ``oy``,
-    ``oyp`` (``iv[I_J]`` the next); the remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
+    their y' into the scratch ``oyp`` and its kept rates into rows of ``orates`` (``iv[I_J]`` the next); the
+    remembered maximum stretch ``scal[S_LAM_MAX]`` updated after each step
     (``hook``); the steps offered to the free rows (``keep``). Returns at a root (2), at ``b`` (its flag), at
     a failure (IDA's flag, RC_STALLED, RC_TOO_MUCH_WORK); ``fv[F_T]`` is the last accepted step's time."""
     while True:
@@ -435,8 +513,9 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy
         while iv[I_J] < len(outs) and outs[iv[I_J]] <= t_new:
             j = iv[I_J]
             _set_array_pointer(fn[1], oy[j].ctypes.data, vy)
-            _set_array_pointer(fn[1], oyp[j].ctypes.data, vyp)
+            _set_array_pointer(fn[1], oyp.ctypes.data, vyp)
             _ida_solve(fn[0], mem, outs[j], tret.ctypes.data + 8, vy, vyp, 1)  # interpolated: cannot fail
+            S.row_rates(oyp, il, u0, u1, orates[j])
             olam[j] = max(lam_before, oy[j, il] + scal[K.S_LAM0])
             iv[I_J] += 1
         if hook:
@@ -461,7 +540,7 @@ def _drive_steps(fn, mem, b, vy, vyp, tret, ys, yps, outs, oy, oyp, olam, ft, fy
         if t_new >= b:
             return flag
         if keep:
-            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fyp, flam, fidx, iv, fv)
+            _offer(t_new, ys, yps, scal[K.S_LAM_MAX], ft, fy, fr, flam, fidx, links, iv, fv, il, u0, u1)
 
 
 # -- the user-data table -----------------------------------------------------------------------------------
@@ -688,8 +767,10 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
         y = np.array(y0, float)
         yp = system.consistent_derivative(0.0, y)
     log = S._EventLog(system, names, g, dirs, policy, voltage_of, t_end)
-    rows = _StepRows(system.n, max_outputs - n_edges if output_times is None else 0) if stepping else S._Rows(0)
-    rows.add(0.0, y, yp, system.lam_max)
+    # the step buffer has room for the edges too (each a kept row), so that the rows are merged in place
+    rows = (_StepRows(system.n, max_outputs - n_edges if output_times is None else 0, n_edges + _SPARE_ROWS)
+            if stepping else S._Rows(0))
+    rows.add(0.0, y, S.rates_of(system, yp), system.lam_max)
     log.check_start(0.0, y)
     stats = dict(steps=0, residual_evaluations=0, jacobian_evaluations=0, integration_intervals=0, restarts=0)
     wall0 = time.perf_counter()
@@ -732,7 +813,7 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
             solver.free()
     stats["wall_time_s"] = time.perf_counter() - wall0
     stats["solver"] = "compiled"
-    ts_arr, ys_arr, yps_arr, lmax_arr = rows.arrays()
+    ts_arr, ys_arr, rates_arr, lmax_arr = rows.arrays()
     stats["output_rows"] = len(ts_arr)
     if not np.isfinite(ys_arr.sum()) and not np.all(np.isfinite(ys_arr)):
         bad = int(np.argmax(~np.all(np.isfinite(ys_arr), axis=1)))
@@ -741,58 +822,62 @@ def integrate(system, t_end: float, tol, storage: str = "dense", event_policy: d
                           {"stretch": float(ys_arr[good, system.iL] + system.lam0)},
                           S._drive_hint(system, (float(ts_arr[good]), float(ts_arr[bad]), last_res_t))
                           or "the state left its physical domain; tighten rtol or check the events")
-    return S.Solution(ts_arr, ys_arr, yps_arr, lmax_arr, log.events, stats, log.stopped)
+    return S.Solution(ts_arr, ys_arr, rates_arr, lmax_arr, log.events, stats, log.stopped)
 
 
 def integrate_direct(system, t_end: float, tol, **kwargs):
-    """:func:`integrate` as arrays ``(t [s], y, yp, stats)`` (for benchmarks/bench_work_precision.py)."""
+    """:func:`integrate` as arrays ``(t [s], y, rates, stats)`` (``rates``: ``Solution.rates``; for
+    benchmarks/bench_startup.py)."""
     sol = integrate(system, t_end, tol, **kwargs)
-    return sol.t, sol.y, sol.yp, sol.stats
+    return sol.t, sol.y, sol.rates, sol.stats
 
 
 def _interval_batch(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
                     window: float):
     """``solve._interval_batch``: IDA_NORMAL to each output time inside [a, b] and to b, the rows written by
-    IDA in place; a root of a 'stop' event ends the interval at the root (scikit-sundae's terminal events),
-    a flagged one is a row between the outputs. Returns the state at the interval's last row."""
+    IDA in place (y; of y' only the rates a row keeps, ``solve.row_rates``); a root of a 'stop' event ends the
+    interval at the root (scikit-sundae's terminal events), a flagged one is a row between the outputs.
+    Returns the state and its derivative at the interval's last row."""
     lib, mem = solver.lib, solver.mem.value
     tspan, is_row = S.budget_times(a, b, inside, window)
-    T, Y, YP = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), system.n))
-    Y[0], YP[0] = y, yp
+    T, Y, R = tspan.copy(), np.empty((len(tspan), system.n)), np.empty((len(tspan), S.N_RATES))
+    Y[0], R[0] = y, S.rates_of(system, yp)
+    ypk = np.empty(system.n)  # y' of the last output (only its rates are rows)
     tret = np.zeros(1)
     lam = system.lam_max
-    roots = []  # (t, y, yp, fired) of every root met
+    line = (system.iL, system.sU.start, system.sU.stop)
+    roots = []  # (t, y, rates, fired) of every root met
     k = 1
     while True:
-        k, flag = _drive_outputs(lib.fn, mem, tspan, k, Y, YP, solver.vy, solver.vyp, tret)
+        k, flag = _drive_outputs(lib.fn, mem, tspan, k, Y, R, ypk, solver.vy, solver.vyp, tret, *line)
         if flag < 0:
             raise S._IdaFailure(int(flag), S.IDA_FLAGS.get(int(flag), ("", f"IDA flag {flag}", ""))[1],
                                 float(tret[0]), Y[k].copy())
         if flag != IDA_ROOT_RETURN:
             break
         fired = [r for r, hit in enumerate(solver.root_info()) if hit]
-        roots.append((float(tret[0]), Y[k].copy(), YP[k].copy(), fired))
+        roots.append((float(tret[0]), Y[k].copy(), R[k].copy(), fired))
         if any(solver.stops[r] for r in fired):  # a terminal event: its state is the interval's last row
             T[k] = tret[0]
             k += 1
             break
     keep = is_row[:k].copy()
     keep[-1] = True  # the end, or a stop event's state
-    T, Y, YP = T[:k], Y[:k], YP[:k]  # views: at N = 4096 and 2001 rows each is 66 MB
+    T, Y, R = T[:k], Y[:k], R[:k]  # views: at N = 4096 and 2001 rows Y is 66 MB
     if not keep.all():
-        T, Y, YP = T[keep], Y[keep], YP[keep]
-    recorded = [(t_ev, y_ev, yp_ev) for t_ev, y_ev, yp_ev, fired in roots
+        T, Y, R = T[keep], Y[keep], R[keep]
+    recorded = [(t_ev, y_ev, r_ev) for t_ev, y_ev, r_ev, fired in roots
                 if any([log._report(r, t_ev, y_ev) for r in fired])]
     if len(tspan) == 2:  # solve._interval_batch's two-point span: the event rows, then the end
-        for t_ev, y_ev, yp_ev in recorded:
-            rows.add(t_ev, y_ev, yp_ev, lam)
-        rows.add(float(T[-1]), Y[-1], YP[-1], lam)
-        return Y[-1], YP[-1]
-    rows.add_block(T, Y, YP, np.full(len(T), lam))
-    for t_ev, y_ev, yp_ev in recorded:  # flagged events between outputs (a stop event is the last row)
+        for t_ev, y_ev, r_ev in recorded:
+            rows.add(t_ev, y_ev, r_ev, lam)
+        rows.add(float(T[-1]), Y[-1], R[-1], lam)
+        return Y[-1], ypk
+    rows.add_block(T, Y, R, np.full(len(T), lam))
+    for t_ev, y_ev, r_ev in recorded:  # flagged events between outputs (a stop event is the last row)
         if t_ev not in T:
-            rows.add_between(t_ev, y_ev, yp_ev, lam)
-    return Y[-1], YP[-1]
+            rows.add_between(t_ev, y_ev, r_ev, lam)
+    return Y[-1], ypk
 
 
 def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, inside: np.ndarray, rows, log,
@@ -802,7 +887,8 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     lib, mem, ud = solver.lib, solver.mem.value, solver.ud
     n = system.n
     ys, yps, tret = np.empty(n), np.empty(n), np.zeros(2)
-    oy, oyp, olam = np.empty((len(inside), n)), np.empty((len(inside), n)), np.empty(len(inside))
+    oy, oyp, olam = np.empty((len(inside), n)), np.empty(n), np.empty(len(inside))
+    orates = np.empty((len(inside), S.N_RATES))
     iv, fv = rows.iv, rows.fv
     iv[I_STEPS] = iv[I_REPEATS] = iv[I_J] = 0
     iv[I_WLIMIT] = budget[0]
@@ -814,12 +900,13 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
     hook = bool(system.needs_step_hook)
     j_done = 0
     while True:
-        flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, olam,
-                            rows.ft, rows.fy, rows.fyp, rows.flam, rows.fidx, iv, fv, recent, ud.scal, system.iL, hook,
-                            keep_steps)
+        flag = _drive_steps(lib.fn, mem, b, solver.vy, solver.vyp, tret, ys, yps, inside, oy, oyp, orates, olam,
+                            rows.ft, rows.fy, rows.fr, rows.flam, rows.fidx, rows.links, iv, fv, recent, ud.scal,
+                            system.iL,
+                            system.sU.start, system.sU.stop, hook, keep_steps)
         system.lam_max = float(ud.scal[K.S_LAM_MAX])  # the Python side (restarts, events) sees the memory
         for j in range(j_done, int(iv[I_J])):
-            rows.add(float(inside[j]), oy[j], oyp[j], float(olam[j]))
+            rows.add(float(inside[j]), oy[j], orates[j], float(olam[j]))
         j_done = int(iv[I_J])
         if flag < 0:
             if flag == RC_STALLED:
@@ -832,61 +919,62 @@ def _interval_stepping(solver: _Solver, system, a: float, b: float, y, yp, insid
             t_ev = float(tret[0])
             fired = [r for r, hit in enumerate(solver.root_info()) if hit]
             if any([log._report(r, t_ev, ys) for r in fired]):
-                rows.add(t_ev, ys, yps, system.lam_max)
+                rows.add(t_ev, ys, S.rates_of(system, yps), system.lam_max)
             if log.stopped:
                 return ys.copy(), yps.copy(), int(iv[I_STEPS])
             continue
-        rows.add(b, ys, yps, system.lam_max)  # the loop returned at b
+        rows.add(b, ys, S.rates_of(system, yps), system.lam_max)  # the loop returned at b
         return ys.copy(), yps.copy(), int(iv[I_STEPS])
 
 
 class _StepRows:
     """``solve._Rows`` of the stepping path: the rows always kept (start, edges, events, outputs) in a list,
-    IDA's accepted steps in preallocated arrays that :func:`_offer` thins in compiled code (at most
-    ``2 limit + 1`` held); :meth:`arrays` picks ``limit`` of them evenly and merges, as ``_Rows.arrays``."""
+    IDA's accepted steps in ``limit`` preallocated slots that :func:`_offer` fills and frees in compiled code
+    (y and the kept rates of y', ``solve.row_rates``), ``spare`` more for the kept rows to be merged into in
+    place; :meth:`arrays` merges, as ``_Rows.arrays``. The buffer holds the rows once: at N = 4096 with 2001
+    rows, 63 MB."""
 
-    def __init__(self, n: int, limit: int):
+    def __init__(self, n: int, limit: int, spare: int = 0):
         limit = max(int(limit), 0)
-        cap = 2 * limit + 1
+        cap = max(limit + max(int(spare), 0), 1)
         self.fixed: list[tuple] = []
         self.ft, self.flam, self.fidx = np.empty(cap), np.empty(cap), np.zeros(cap, np.int64)
-        self.fy, self.fyp = np.empty((cap, n)), np.empty((cap, n))
-        self.iv, self.fv = np.zeros(8, np.int64), np.zeros(3)
+        self.links = np.full((2, cap), -1, np.int64)  # the held slots linked in time order (_offer)
+        self.fy, self.fr = np.empty((cap, n)), np.empty((cap, S.N_RATES))
+        self.iv, self.fv = np.zeros(11, np.int64), np.zeros(3)
         self.recent = None  # the step budget's ring (_interval_stepping)
         self.iv[I_STRIDE], self.iv[I_LIMIT] = 1, limit
+        self.iv[I_CURSOR] = self.iv[I_HEAD] = self.iv[I_TAIL] = -1
         self.fv[F_LASTFIX] = -np.inf
 
-    def add(self, t, y, yp, lam_max) -> None:
+    def add(self, t, y, rates, lam_max) -> None:
         """A row always kept; one at or before the last row's time is not (``_Rows.add``)."""
-        if t > _last_row_time(self.fv, self.ft, int(self.iv[I_NFREE])):
-            self.fixed.append((t, np.array(y, float), np.array(yp, float), lam_max))
+        if t > _last_row_time(self.fv, self.ft, self.iv):
+            self.fixed.append((t, np.array(y, float), np.array(rates, float), lam_max))
             self.fv[F_LASTFIX] = t
 
     def arrays(self):
-        """(t, y, yp, lam_max) of the rows in time order: the picked steps and the kept rows merged in place in
-        the step buffer where it holds them all (no second copy of the rows: the memory solve.memory_estimate
-        budgets), else in new arrays."""
-        nfree, limit = int(self.iv[I_NFREE]), int(self.iv[I_LIMIT])
-        pick = np.arange(nfree)
-        if nfree > limit:
-            pick = np.unique(np.round(np.linspace(0, nfree - 1, limit)).astype(np.int64))
+        """(t, y, rates, lam_max) of the rows in time order: the held steps put in time order in place and the
+        kept rows merged in from the back, in the step buffer where it holds them all (no second copy of the
+        rows: the memory solve.memory_estimate budgets), else in new arrays."""
+        pick = np.arange(_to_time_order(self.links, self.iv, self.ft, self.fy, self.fr, self.flam, self.fidx))
         n = self.fy.shape[1]
         xt = np.array([r[0] for r in self.fixed], float)
         xy = np.array([r[1] for r in self.fixed], float).reshape(-1, n)
-        xyp = np.array([r[2] for r in self.fixed], float).reshape(-1, n)
+        xr = np.array([r[2] for r in self.fixed], float).reshape(-1, S.N_RATES)
         xlam = np.array([r[3] for r in self.fixed], float)
         self.fixed = []
         m = len(pick) + len(xt)
         if m <= len(self.ft):
-            dest = (self.ft, self.fy, self.fyp, self.flam)
+            dest = (self.ft, self.fy, self.fr, self.flam)
         else:
-            dest = (np.empty(m), np.empty((m, n)), np.empty((m, n)), np.empty(m))
-        _merge_rows(self.ft, self.fy, self.fyp, self.flam, pick, xt, xy, xyp, xlam, *dest)
+            dest = (np.empty(m), np.empty((m, n)), np.empty((m, S.N_RATES)), np.empty(m))
+        _merge_rows(self.ft, self.fy, self.fr, self.flam, pick, xt, xy, xr, xlam, *dest)
         return tuple(a[:m] for a in dest)
 
 
 @njit(cache=True)
-def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
+def _merge_rows(ft, fy, fr, flam, pick, xt, xy, xr, xlam, dt, dy, dr, dlam):
     """The picked held steps to the front of ``d*`` (in order; ``d*`` may be the step buffer itself), then the
     kept rows ``x*`` merged in from the back by time (both sequences increase; no time is in both)."""
     m = len(pick)
@@ -894,18 +982,18 @@ def _merge_rows(ft, fy, fyp, flam, pick, xt, xy, xyp, xlam, dt, dy, dyp, dlam):
         k = pick[i]
         dt[i], dlam[i] = ft[k], flam[k]
         dy[i, :] = fy[k]
-        dyp[i, :] = fyp[k]
+        dr[i, :] = fr[k]
     i, j, k = m - 1, len(xt) - 1, m + len(xt) - 1
     while j >= 0:
         if i >= 0 and dt[i] > xt[j]:
             dt[k], dlam[k] = dt[i], dlam[i]
             dy[k, :] = dy[i]
-            dyp[k, :] = dyp[i]
+            dr[k, :] = dr[i]
             i -= 1
         else:
             dt[k], dlam[k] = xt[j], xlam[j]
             dy[k, :] = xy[j]
-            dyp[k, :] = xyp[j]
+            dr[k, :] = xr[j]
             j -= 1
         k -= 1
 
