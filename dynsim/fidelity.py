@@ -20,6 +20,7 @@ relative to the stretch swing. The plan (:mod:`dynsim.plan`) compares them with 
 from __future__ import annotations
 
 import cmath
+import functools
 import math
 from dataclasses import dataclass
 
@@ -32,6 +33,9 @@ DEFAULT_TARGET = 1e-3
 STRETCH_SHARE = 0.1
 # ladders tried for the electrode line, beyond the lumped line (the cost is linear in N: search in powers of 2)
 MAX_SEGMENTS = 4096
+# the time-domain line estimates are memoised (pure functions of plain floats, ~1-10 ms each): a Simulation
+# built again, or a sweep over settings that leave the line alone, does not pay them twice
+_MEMO = 256
 
 
 class FidelityWarning(UserWarning):
@@ -158,15 +162,39 @@ def _line_impedance_s(s: np.ndarray, R: float, C: float) -> np.ndarray:
     return np.where(small, R / 3.0 + 1.0 / (s * C), Z)
 
 
+# above this many segments the ladder's impedance is a matrix power (O(log N) array operations), below it the
+# continued fraction (O(N), cheaper for a short line); the two agree to ~1e-13 relative up to N = 1024
+_LADDER_POWER_MIN = 32
+
+
 def _ladder_impedance_s(s: np.ndarray, R: float, C: float, N: int, lumped: bool) -> np.ndarray:
-    """:func:`ladder_impedance` at complex frequencies ``s`` (vectorised continued fraction)."""
+    """:func:`ladder_impedance` at complex frequencies ``s`` (vectorised): the continued fraction
+    ``Z <- 1 / (y + 1 / (R/N + Z))`` from the open end ``Z = 1/y`` (``y = s C / N``), or, for a long line, the
+    same recursion as the Moebius map ``T = [[1, R/N], [y, 1 + y R/N]]`` raised to the ``N - 1``-th power by
+    squaring, normalised at each product (only the ratio of its column is the impedance)."""
     if lumped:
         return R / 3.0 + 1.0 / (s * C)
     yc = s * C / N
-    Z = 1.0 / yc
-    for _ in range(N - 1):
-        Z = 1.0 / (yc + 1.0 / (R / N + Z))
-    return R / (2 * N) + Z
+    r = R / N
+    if N < _LADDER_POWER_MIN:
+        Z = 1.0 / yc
+        for _ in range(N - 1):
+            Z = 1.0 / (yc + 1.0 / (r + Z))
+        return R / (2 * N) + Z
+    ta, tb, tc, td = np.ones_like(yc), np.full_like(yc, r), yc, 1.0 + r * yc
+    za, zc = np.ones_like(yc), yc.copy()  # Z = za / zc, the open end 1 / y
+    k = N - 1
+    while k:
+        if k & 1:
+            za, zc = ta * za + tb * zc, tc * za + td * zc
+            m = np.maximum(np.abs(za), np.abs(zc))
+            za, zc = za / m, zc / m
+        k >>= 1
+        if k:
+            ta, tb, tc, td = ta * ta + tb * tc, ta * tb + tb * td, tc * ta + td * tc, tc * tb + td * td
+            m = np.maximum(np.maximum(np.abs(ta), np.abs(tb)), np.maximum(np.abs(tc), np.abs(td)))
+            ta, tb, tc, td = ta / m, tb / m, tc / m, td / m
+    return R / (2 * N) + za / zc
 
 
 # segments evaluated exactly at an edge (20 ms at 1024); beyond, the error is extrapolated
@@ -187,12 +215,14 @@ def _edge_response(Y, t: np.ndarray, rise_s: float) -> float:
     return max(float(np.max(during)) if during.size else 0.0, float(np.max(np.abs(r1 - r0))))
 
 
+@functools.lru_cache(maxsize=_MEMO)
 def _edge_peak(R: float, C: float, R_s: float, rise_s: float) -> float:
     """The exact line's peak terminal current [A per V/s of edge rate] on a linear edge of ``rise_s``."""
     return _edge_response(lambda s: 1.0 / (R_s + _line_impedance_s(s, R, C)),
                           _edge_times(R, C, R_s, rise_s, R * C), rise_s)
 
 
+@functools.lru_cache(maxsize=_MEMO)
 def edge_current_error(R: float, C: float, R_s: float, N: int, lumped: bool, rise_s: float,
                        peak: float | None = None) -> float:
     """The terminal current's largest error, relative to its peak, of the ladder against the exact line on a
@@ -216,6 +246,7 @@ def edge_current_error(R: float, C: float, R_s: float, N: int, lumped: bool, ris
     return _edge_response(dY, _edge_times(R, C, R_s, rise_s, fast), rise_s) / max(peak, 1e-300)
 
 
+@functools.lru_cache(maxsize=_MEMO)
 def edge_charge_error(R: float, C: float, R_s: float, N: int, lumped: bool, rise_s: float) -> float:
     """The film's charge error of the ladder against the exact line on a linear edge of ``rise_s`` [s],
     relative to the edge's charge step: ``max |rate L^-1{(Y_N - Y)/s^3}| / (C rate T_r)`` (the edge's and

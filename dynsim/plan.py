@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import fidelity as fid
-from .analysis.quasistatic import solve_quasistatic
+from .analysis.quasistatic import QuasiStaticResult, solve_quasistatic
 from .errors import SceneError
 from .fidelity import DEFAULT_TARGET, FidelityWarning
 from .scene import Scene
@@ -203,6 +204,36 @@ def _quasistatic_view(scene: Scene) -> Scene:
     return view
 
 
+# the relaxed curves of the last mechanical parameters seen: a sweep over drive settings, or a Simulation built
+# again for the same film, shares one (~1 ms each, brentq on the folds); the curve is read only
+_CURVES: OrderedDict = OrderedDict()
+_CURVES_KEPT = 32
+
+
+def _relaxed_curve(scene: Scene, mech) -> QuasiStaticResult:
+    """:func:`solve_quasistatic` of ``scene``'s relaxed film, cached per mechanical parameters: the curve
+    depends on :class:`~dynsim.mechanics.Mechanics` (which holds everything it reads of the device, elastomer,
+    electrodes, load and membrane), the clamp stretch of the blocking stress and the memory limit, not on the
+    drive, the line or the viscous branches (relaxed: they carry no stress). Its arrays are made read-only."""
+    import dataclasses
+
+    params = tuple(v.name if f.name == "mode" else v for f in dataclasses.fields(mech) for v in (getattr(mech, f.name),))
+    ld = scene.load
+    key = (params, ld.kind, ld.stretch if ld.kind == "clamp" else None, scene.analysis.memory_limit_bytes)
+    qs = _CURVES.get(key)
+    if qs is None:
+        qs = solve_quasistatic(_quasistatic_view(scene))
+        for v in vars(qs).values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+        _CURVES[key] = qs
+        if len(_CURVES) > _CURVES_KEPT:
+            _CURVES.popitem(last=False)
+    else:
+        _CURVES.move_to_end(key)
+    return qs
+
+
 def _edge_rise(scene: Scene) -> float | None:
     """The rise [s] of a drive made of linear edges (step, ramp, square, staircase; a pwl's shortest piece),
     whose corners set the line's error; None for a smooth drive (its band does)."""
@@ -361,7 +392,7 @@ def make_plan(scene: Scene) -> Plan:
     mech = Mechanics.from_scene(scene)
     waveform = Waveform(scene.drive)
 
-    qs = solve_quasistatic(_quasistatic_view(scene))
+    qs = _relaxed_curve(scene, mech)
     pull_in = qs.emi.stretch if qs.emi is not None else None
     lam0 = (scene.load.stretch if scene.load.kind == "clamp" else float(scene.load.stretches[0])) if prescribed \
         else qs.rest_stretch

@@ -361,3 +361,45 @@ def test_line_stretch_estimate_on_a_switched_on_inertial_film_falls_with_n():
         measured = np.max(np.abs(run(N)["stretch"] - ref["stretch"])) / np.ptp(ref["stretch"])
         line = next(d for d in make_plan(reference_scene(N)).decisions if d.what == "electrode line")
         assert measured <= 1.5 * line.stretch_error <= 45.0 * measured, (N, measured, line.stretch_error)
+
+
+# -- the plan's set-up costs (issue 12 item 5): the shortcuts must not change what it decides -----------------
+def test_long_ladder_by_matrix_power_is_the_continued_fraction():
+    """Above ``_LADDER_POWER_MIN`` segments the ladder's impedance at complex frequencies is the Moebius map of
+    one segment raised to the (N - 1)-th power by squaring: it is the ladder the continued fraction defines
+    (to round-off, over the Laplace inversion's contour, where the real part of s changes sign), and at the
+    drive frequency it converges to the exact line as 1/N^2."""
+    R, C = 2e6, 2e-9
+    t = np.geomspace(1e-3 * R * C / 1024**2, 30 * R * C, 40)
+    s = fid._TALBOT_DELTA[None, :] / t[:, None]
+    for N in (fid._LADDER_POWER_MIN, 100, 1024):
+        yc, Z = s * C / N, 1.0 / (s * C / N)
+        for _ in range(N - 1):
+            Z = 1.0 / (yc + 1.0 / (R / N + Z))
+        Z = R / (2 * N) + Z
+        assert np.max(np.abs(fid._ladder_impedance_s(s, R, C, N, False) / Z - 1.0)) < 1e-11, N
+    w = np.array([2j * math.pi * 5e3])
+    exact = fid._line_impedance_s(w, R, C)
+    e = [abs(fid._ladder_impedance_s(w, R, C, N, False)[0] / exact[0] - 1) for N in (256, 512, 1024)]
+    assert e[0] / e[1] == pytest.approx(4.0, rel=0.02) and e[1] / e[2] == pytest.approx(4.0, rel=0.02)
+
+
+def test_cached_relaxed_curve_follows_the_film():
+    """The plan's relaxed curve is cached per mechanical parameters: a plan built again gives the same swing
+    and pull-in as the uncached :func:`solve_quasistatic`, and a film that differs only in its modulus or its
+    prestretch gets its own curve, whatever was planned before."""
+    from dynsim.analysis.quasistatic import solve_quasistatic
+    from dynsim.blocks.drive import Waveform
+    from dynsim.mechanics import Mechanics
+    from dynsim.plan import _quasistatic_view, _swing
+
+    base = _film(f=50.0)
+    soft = base.replace(elastomer={"shear_modulus_Pa": 30e3})
+    swings = []
+    for sc in (base, soft, base, soft.replace(drive={"bias_V": 4000.0}), base.replace(load={"prestretch": 1.5})):
+        p = make_plan(sc)
+        qs = solve_quasistatic(_quasistatic_view(sc))
+        assert p.stretch_swing == _swing(sc, qs, Mechanics.from_scene(sc), Waveform(sc.drive), False)
+        assert p.pull_in_stretch == (qs.emi.stretch if qs.emi is not None else None)
+        swings.append(p.stretch_swing)
+    assert len(set(swings)) == 4  # the two moduli, the lower bias and the prestretch
