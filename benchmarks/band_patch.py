@@ -11,7 +11,7 @@ import textwrap
 
 from dynsim import ida_direct as D
 
-_ORIGINAL = "band = system.K + 2 if storage == \"band\" else None"
+_ORIGINAL = "band = system.newton_band if storage == \"band\" else None"
 
 
 @contextlib.contextmanager

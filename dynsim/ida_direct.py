@@ -509,7 +509,7 @@ class _Solver:
                  pull_in_stretch=None):
         self.lib = lib = load()
         self.n = n = system.n
-        band = system.K + 2 if storage == "band" else None
+        band = system.newton_band if storage == "band" else None
         self.ud = _UserData(system, lib, band, events, pull_in_stretch)
         self.ctx, self.mem = c_void_p(), c_void_p()
         self.vectors, self.A, self.LS = [], None, None

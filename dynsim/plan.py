@@ -22,13 +22,14 @@ from .errors import SceneError
 from .fidelity import DEFAULT_TARGET, FidelityWarning
 from .scene import Scene
 from .solve import Tolerances
-from .system import DeaSystem
+from .system import NEWTON_HALF_BANDWIDTH, DeaSystem
 
 # measured (benchmarks/RESULTS.md): dense and band cost the same up to N ~ 128; dense is the exact Newton
 # matrix, band drops the Maxwell row and stretch column outside the band and scales linearly
 DENSE_MAX_STATES = 130
 # below this feed drop (fraction of the drive voltage) the terminal current is the rate of the total charge
-CURRENT_DROP_RATE_OF_CHARGE = 1e-2
+# (``Plan.tolerances``: as accurate as the link current up to here, measured)
+CURRENT_DROP_RATE_OF_CHARGE = 1e-1
 # IDA cannot be asked for more than this relative accuracy on a double-precision state
 _RTOL_FLOOR = 1e-12
 
@@ -108,20 +109,40 @@ class Plan:
         stiff = float(mech.elastic_stiffness(system.lam0)) + sum(mu for mu, _, _ in system.branches) * 4.0
         omega = max(math.sqrt(max(stiff, 1.0) / mech.inertia), 2 * math.pi / a.t_end_s)
         E_scale = 0.5 * C_tot * V_peak**2
-        # IDA's weights are rtol |y| + atol with one scalar rtol. The segment charges sit at kilovolts while the
-        # current is their small difference from the source (STACK-NOTES pitfall 2): rtol |u| would swamp the
-        # current target, so IDA's rtol is lowered until it no longer does. The stretch-like states are
-        # offsets from rest (|y| small), so their atol keeps governing them; the ledger is governed by its
-        # atol at the user's rtol.
-        # Without the ledger IDA's rtol stops at 1e-3 rtol: below a feed drop of 1e-3 the terminal current is
-        # the rate of the total charge, which does not need the link current resolved. The ledger's source
-        # power v_s i0 does use the link current (v_s - v_1) / (R_s + r_1): stopped there, the charges' weight
+        # The terminal current: the link current (v_s - v_1) / R_feed loses digits to cancellation when the feed
+        # drop is a small fraction of the node voltage; the rate of the total charge, from IDA's interpolated
+        # derivative, does not. Measured (benchmarks/RESULTS.md, "Speed at equal error, second pass"): at drops of
+        # 2e-3 the rate is 30-230x the more accurate; at 0.009-0.11 (vhb_sine with the feed resistance varied,
+        # rtol 1e-3 - 1e-6) 0.5-1.05x the link current's error, and cheaper to read (no line reductions); at
+        # 0.22 up to 1.6x worse; and worse at a current limiter's knee (the limiter takes up the drop). A breakdown channel's current leaves the film itself: the charge's rate is not the
+        # terminal's.
+        drop = R_feed * C_tot / tau
+        if drop < CURRENT_DROP_RATE_OF_CHARGE and system.port.I_lim is None and system.breakdown is None:
+            self.current_output = "rate_of_charge"
+            why = f"feed drop ~{drop:.2g} of the drive (< {CURRENT_DROP_RATE_OF_CHARGE:g}): no cancellation"
+        else:
+            self.current_output = "link"
+            why = ("current limiter" if system.port.I_lim is not None else "breakdown channels"
+                   if system.breakdown is not None else f"feed drop ~{drop:.2g} of the drive")
+        current_why = why
+        # IDA's weights are rtol |y| + atol with one scalar rtol. The stretch-like states are offsets from rest
+        # (|y| small), so their atol governs them; the segment charges sit at kilovolts, and the current is their
+        # small difference from the source (STACK-NOTES pitfall 2): rtol |u| would swamp the current target, so
+        # IDA's rtol is lowered until it no longer does (atol_v / V_peak ~ rtol x the feed drop). The rate of
+        # the total charge needs it too: it is IDA's interpolated derivative of the charges, whose error is
+        # theirs over the step (measured: examples/quasi_static_ac.toml, a 0.1 Hz drive at a drop of 9e-5, with
+        # IDA at the user's rtol 1e-6: a current error of 4.4e-4 of its peak, 440 rtol; vhb_sine at N = 512, 15
+        # % fewer residual evaluations at equal error, at N = 64 none fewer: not kept).
+        # Without the ledger IDA's rtol stops at 1e-3 rtol. The ledger reads the link current (v_s - v_1) /
+        # (R_s + r_1) in its source power v_s i0 and its feed dissipation: stopped there, the charges' weight
         # (1e-3 rtol |u|) allowed a link-current error of 1e-3 rtol V / R_feed, 130 x the current target
         # (vhb_sine at 10 ohm, 1 ohm/sq), and the ledger closed only to 70 x rtol there (7e-5 at rtol 1e-6;
         # 2e-2 at rtol 1e-4 with the feed at 0 ohm). With the ledger IDA's rtol goes down to the current
         # target, bounded by double precision.
         floor = _RTOL_FLOOR if self.ledger else max(_RTOL_FLOOR, 1e-3 * rtol)
         rtol_ida = min(rtol, max(atol_v / V_peak, floor))
+        rtol_why = ("IDA's rtol: voltage atol / peak voltage" + ("" if self.ledger else ", at least 1e-3 rtol")
+                    if rtol_ida < rtol else "IDA at rtol")
         atol = np.empty(system.n)
         atol[system.iL] = atol_lam
         if system.iW is not None:
@@ -130,22 +151,11 @@ class Plan:
         atol[system.sU] = atol_v
         atol[system.sQ] = 0.01 * rtol * E_scale
         self.decisions.append(Decision("tolerances", f"rtol {rtol:g} (IDA {rtol_ida:.3g})",
-                                       f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
+                                       f"{rtol_why}; atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
                                        f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), "
                                        f"energy {0.01 * rtol * E_scale:.3g} J"))
-        # The terminal current: the link current (v_s - v_1) / R_feed loses digits to cancellation when the feed
-        # drop is a small fraction of the node voltage; the rate of the total charge, from IDA's interpolated
-        # derivative, does not (measured: 30-230x more accurate at a drop of 2e-3, 0.4-1.9x at 2e-2 to 0.14,
-        # and worse at a current limiter's knee, where the limiter takes up the drop).
-        drop = R_feed * C_tot / tau
-        if drop < CURRENT_DROP_RATE_OF_CHARGE and system.port.I_lim is None:
-            self.current_output = "rate_of_charge"
-            why = f"feed drop ~{drop:.2g} of the drive: the link current would cancel digits"
-        else:
-            self.current_output = "link"
-            why = "current limiter" if system.port.I_lim is not None else f"feed drop ~{drop:.2g} of the drive"
         self.decisions.append(Decision("terminal current", "rate of total charge" if self.current_output ==
-                                       "rate_of_charge" else "link current", why))
+                                       "rate_of_charge" else "link current", current_why))
         # The ledger's source energy (docs/ledger.md): the quadrature of v_s i0 carries the port current's error,
         # which IDA holds to a derivative's accuracy (~ the voltage error over R_feed); by parts, [v_s Q] -
         # int Q dv_s, carries the charge's (~ C_tot x the voltage error) over each swing of the drive. By parts
@@ -638,7 +648,8 @@ def make_plan(scene: Scene) -> Plan:
     elif n_states <= DENSE_MAX_STATES:
         storage, why = "dense", f"{n_states} states <= {DENSE_MAX_STATES}"
     else:
-        storage, why = "band", f"{n_states} states: banded line + mechanics, off-band coupling dropped"
+        storage, why = "band", (f"{n_states} states: half-bandwidth {NEWTON_HALF_BANDWIDTH} (the line, stretch and "
+                                "rate), off-band coupling dropped")
     decisions.append(Decision("Jacobian", storage, why))
     decisions.append(_bdf_order(a.max_order))
 

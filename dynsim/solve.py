@@ -230,7 +230,7 @@ def memory_estimate(system: DeaSystem, storage: str, rows: int, compiled: bool =
     path or scikit-sundae's) and the stored rows (see ``_BYTES_PER_ROW_*``; every interval edge is a row).
     The breakpoints themselves cost nothing: they are generated lazily."""
     n, N = system.n, system.N
-    return {"jacobian": newton_matrix_bytes(n, storage, system.K + 2, compiled),
+    return {"jacobian": newton_matrix_bytes(n, storage, system.newton_band, compiled),
             "outputs": float(rows) * (_BYTES_PER_ROW_STATE * n + _BYTES_PER_ROW_SEGMENT * N)}
 
 
@@ -281,8 +281,10 @@ def interval_edges(system: DeaSystem, t_end: float) -> Iterator[float]:
 # -- the Newton matrix ------------------------------------------------------------------------------------
 def _jacfn_factory(system: DeaSystem, storage: str):
     """IDA's Jacobian callback (compiled assembly of ``cj M - df/dy``) and the band half-width (or None).
-    Band storage keeps the tridiagonal line and the mechanical block and drops the off-band entries (the
-    Maxwell row and the stretch column): an approximate Newton matrix, the residual stays exact.
+    Band storage keeps the entries within ``system.newton_band`` of the diagonal (the compiled path's too:
+    the two trajectories stay the same to the bit) and drops the others (the Maxwell row, the stretch
+    column, the branches' coupling: :data:`dynsim.system.NEWTON_HALF_BANDWIDTH`): an approximate Newton
+    matrix, the residual stays exact.
 
     The kernel leaves the ledger rows out (they never feed back), but the source power ``v_s i0`` has the
     sensitivity ``v_s / (R_s + r_1)`` to the tab charge: without it IDA's Newton iterates of the ledger lag
@@ -291,7 +293,7 @@ def _jacfn_factory(system: DeaSystem, storage: str):
     iteration behind. The dense path therefore adds the ledger rows' entries, by compiled finite differences
     of the rows (one evaluation per state and Jacobian); on the band path they lie outside the band."""
     rows, cols, mass = system.pat_rows, system.pat_cols, system.mass
-    band = system.K + 2 if storage == "band" else None
+    band = system.newton_band if storage == "band" else None
     keep = np.abs(rows - cols) <= band if band else np.ones(len(rows), dtype=bool)
     vals = np.empty(len(rows))
     dense = band is None
@@ -468,9 +470,9 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
     tol : Tolerances
         ``rtol`` and per-state ``atol``.
     storage : {'dense', 'band'}
-        Jacobian storage and linear solver (the plan chooses). Band keeps the tridiagonal line and the
-        mechanical block and drops the Maxwell row and stretch column beyond the band (an approximate
-        Newton matrix; the residual is exact). scikit-sundae's sparse solver (SuperLU_MT) fills the arrow
+        Jacobian storage and linear solver (the plan chooses). Band keeps the entries within
+        ``system.newton_band`` of the diagonal (:data:`dynsim.system.NEWTON_HALF_BANDWIDTH`: the tridiagonal
+        line, stretch and rate) and drops the Maxwell row, the stretch column and the branches' coupling (an approximate Newton matrix; the residual is exact). scikit-sundae's sparse solver (SuperLU_MT) fills the arrow
         structure in completely and runs out of memory from N of about 500, so it is not offered.
     event_policy : dict
         ``{event name: 'stop' | 'flag' | 'off'}``; unnamed events stop.

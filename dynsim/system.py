@@ -75,6 +75,18 @@ class Context:
     __slots__ = ("t", "lam", "w", "xi", "u", "el", "stresses", "mean_v2")
 
 
+# The half-bandwidth of the Newton matrix on band storage (both solve paths: ``solve._jacfn_factory`` and
+# ``ida_direct._Solver``; the residual stays exact). The layout is ``[u_1..u_N, lam, w, xi_1..xi_K, ledger]``:
+# the line is tridiagonal, ``lam``-``w`` and ``u_N``-``lam`` adjacent; branch ``k``'s row couples to ``lam`` at
+# distance ``k + 1`` and the momentum row to ``xi_k`` at distance ``k``, which half-bandwidth 1 drops (K + 2
+# kept them). Measured (benchmarks/RESULTS.md, "Speed at equal error, second pass"): the band LU's triangular
+# solves are a third of a step at N >= 512 and grow with the stored bandwidth (2 x half-bandwidth); on vhb_sine
+# (K = 3) at N = 160 and 512, rtol 1e-4 - 1e-8, half-bandwidth 1 took 0.94-1.14x the residual evaluations of
+# K + 2, and with the branches' relaxation times moved to 1e-3 - 1e-6 s (shorter than the steps) 0.80-1.31x:
+# within the scatter of the step counts, no cost that grows as a branch gets faster.
+NEWTON_HALF_BANDWIDTH = 1
+
+
 class DeaSystem:
     """The DAE of one scene. Build with :meth:`from_scene`; the plan fixes N, inertia and the ledger."""
 
@@ -108,6 +120,7 @@ class DeaSystem:
         self.sheet = SheetResistance.from_scene(scene.electrodes, mode, self.lam0)
         self.line = LineGeometry(segments, lumped, mech.L0, mech.W0, mech.n, mode)
         self.waveform = Waveform(scene.drive)
+        self.newton_band = NEWTON_HALF_BANDWIDTH  # band storage's half-bandwidth (see its note)
         self.port = SourcePort(self.waveform, scene.drive.series_resistance_ohm, scene.drive.current_limit_A)
         # an ideal source on ideal electrodes imposes the film's voltage: the charge row is algebraic
         self.ideal_source = self.port.ideal = (circuit is None and self.port.R_s == 0.0

@@ -403,3 +403,67 @@ def test_cached_relaxed_curve_follows_the_film():
         assert p.pull_in_stretch == (qs.emi.stretch if qs.emi is not None else None)
         swings.append(p.stretch_swing)
     assert len(set(swings)) == 4  # the two moduli, the lower bias and the prestretch
+
+
+@pytest.mark.parametrize("R_s", [1e5, 2.2e5])
+def test_rate_of_charge_below_the_drop_threshold_is_as_accurate_as_the_link_current(R_s):
+    """vhb_sine's feed (a drop of ~0.04 of the drive at 100 kOhm, ~0.09 at 220 kOhm: below
+    ``CURRENT_DROP_RATE_OF_CHARGE``): the plan reads the terminal current as the rate of the total charge, and
+    on the same trajectory (the tolerances do not depend on the formula) that is within 1.3x of the link
+    current's error against a tight run, at a loose and a moderate rtol; a drop above the threshold keeps the
+    link current."""
+    from dynsim import builtin
+    from dynsim.plan import CURRENT_DROP_RATE_OF_CHARGE
+
+    def sc(rtol, R=R_s):
+        return builtin.load("vhb_sine").replace(
+            drive={"series_resistance_ohm": R}, events={"pull_in": "off", "gent_lock": "off"},
+            analysis={"rtol": rtol, "t_end_s": 0.05, "ledger": False, "output_grid": "uniform",
+                      "output_points": 1001})
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        ref = Simulation(sc(1e-10)).run()
+        late = ref.t >= 0.2 * ref.t[-1]
+        amp = 0.5 * np.ptp(ref["current_A"][late])
+        for rtol in (1e-3, 1e-5):
+            rate, link = Simulation(sc(rtol)), Simulation(sc(rtol))
+            assert rate.plan.current_output == "rate_of_charge"
+            link.plan.current_output = "link"
+            e_rate, e_link = (np.max(np.abs(s.run()["current_A"] - ref["current_A"])[late]) / amp
+                              for s in (rate, link))
+            assert e_rate <= 1.3 * e_link, (rtol, e_rate, e_link)
+        above = Simulation(sc(1e-3, R=10 * R_s))
+        drop = float(next(d for d in above.plan.decisions if d.what == "terminal current").reason.split("~")[1].split()[0])
+        assert drop > CURRENT_DROP_RATE_OF_CHARGE and above.plan.current_output == "link"
+
+
+@pytest.mark.parametrize("tau0", [None, 1e-5])
+def test_tridiagonal_newton_band_costs_no_steps_even_with_a_fast_branch(tau0):
+    """Band storage (n > DENSE_MAX_STATES) keeps the Newton matrix tridiagonal (NEWTON_HALF_BANDWIDTH = 1),
+    dropping the branches' coupling to the stretch that half-bandwidth K + 2 kept: on vhb_sine at N = 160
+    (branches of 0.6-61 s, and moved to 10 us - 10 ms, faster than the steps) it takes the residual evaluations
+    of the whole mechanical block within 20 % (the step counts' own scatter), at rtol 1e-4 and 1e-6, to the
+    same stretch within the tolerance's reach (the residual is exact either way)."""
+    from dynsim import builtin
+    from dynsim.system import NEWTON_HALF_BANDWIDTH
+
+    s = builtin.load("vhb_sine").replace(events={"pull_in": "off", "gent_lock": "off"}, analysis={
+        "segments": 160, "t_end_s": 0.05, "ledger": False, "output_grid": "uniform", "output_points": 501})
+    if tau0 is not None:
+        s = s.replace(elastomer={"branches": [{"shear_modulus_Pa": b.shear_modulus_Pa, "lock_Jm": b.lock_Jm,
+                                               "relaxation_time_s": tau0 * 10**k}
+                                              for k, b in enumerate(s.elastomer.branches)]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        for rtol in (1e-4, 1e-6):
+            out = {}
+            for hb in (NEWTON_HALF_BANDWIDTH, len(s.elastomer.branches) + 2):
+                sim = Simulation(s.replace(analysis={"rtol": rtol}))
+                assert sim.plan.storage == "band" and sim.system.newton_band == NEWTON_HALF_BANDWIDTH
+                sim.system.newton_band = hb
+                out[hb] = sim.run()
+            tri, block = out[NEWTON_HALF_BANDWIDTH], out[len(s.elastomer.branches) + 2]
+            ratio = tri.stats["residual_evaluations"] / block.stats["residual_evaluations"]
+            assert ratio < 1.2, (rtol, ratio)
+            assert np.max(np.abs(tri["stretch"] - block["stretch"])) < 300 * rtol * np.ptp(block["stretch"])
