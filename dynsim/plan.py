@@ -24,9 +24,18 @@ from .scene import Scene
 from .solve import Tolerances
 from .system import NEWTON_HALF_BANDWIDTH, DeaSystem
 
-# measured (benchmarks/RESULTS.md): dense and band cost the same up to N ~ 128; dense is the exact Newton
-# matrix, band drops the Maxwell row and stretch column outside the band and scales linearly
+# Jacobian storage (benchmarks/RESULTS.md, "Speed at equal error, second pass"). Dense is the exact Newton
+# matrix, with the ledger rows' entries; band (tridiagonal, system.NEWTON_HALF_BANDWIDTH) drops the Maxwell row,
+# the stretch column and the ledger rows' coupling, and scales linearly. Measured on vhb_sine and the reference
+# scene without the ledger: band 1.0-1.3x faster than dense at 19-37 states, 1.2-1.7x at 67-69, 1.7-2.6x at
+# 131-140, for the same errors. With the ledger, band lets the ledger's Newton iterates lag the charges and IDA
+# can thrash (a Jacobian per step): vhb_sine at N = 64, rtol 1e-5, 1.5-2.4x the steps at a feed drop of 4e-4,
+# 16x at 4e-6; vhb_step (N = 8, drop 0.14) 4.3x: dense up to DENSE_MAX_STATES there, band above (an n x n
+# matrix is no option there, and the thrash is open). A large-signal analysis's
+# periodic steady state (analysis.frequency) iterates the period map to rtol: on band storage vhb_small_signal
+# at 50 Hz missed analysis.periodic_tol in 200 periods (3.1e-6 > 1e-6; dense: 185 periods): dense there too.
 DENSE_MAX_STATES = 130
+BAND_MIN_STATES = 16  # below, dense costs nothing and is exact (a lumped film's stress-charge coupling too)
 # below this feed drop (fraction of the drive voltage) the terminal current is the rate of the total charge
 # (``Plan.tolerances``: as accurate as the link current up to here, measured)
 CURRENT_DROP_RATE_OF_CHARGE = 1e-1
@@ -99,9 +108,7 @@ class Plan:
         R_sq0, _ = system.sheet(system.lam0, system.lam0)
         R_line0, _ = system.line.line_resistance(R_sq0, 0.0, system.lam0)
         R_feed = system.port.R_s + system.line.share[0] * R_line0
-        d = scene.drive
-        t_drive = {"sine": 1 / (2 * math.pi * d.frequency_Hz), "square": d.rise_s, "step": d.rise_s,
-                   "ramp": d.rise_s, "staircase": d.rise_s}.get(d.waveform, a.t_end_s / 100.0)
+        t_drive = _drive_time(scene)
         tau = max((system.port.R_s + R_line0) * C_tot, t_drive)
         I_scale = C_tot * V_peak / tau
         atol_i = a.atol_current_A or rtol * I_scale
@@ -178,6 +185,13 @@ class Plan:
         tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s
         self.first_step = min(1e-3 * tau_fast, 1e-6 * a.t_end_s)
         return Tolerances(rtol_ida, atol)
+
+
+def _drive_time(scene: Scene) -> float:
+    """The drive's time scale [s]: a sine's 1/(2 pi f), an edge's rise, else 1 % of the run."""
+    d = scene.drive
+    return {"sine": 1 / (2 * math.pi * d.frequency_Hz), "square": d.rise_s, "step": d.rise_s,
+            "ramp": d.rise_s, "staircase": d.rise_s}.get(d.waveform, scene.analysis.t_end_s / 100.0)
 
 
 FIDELITIES = ("scene", "auto")
@@ -645,8 +659,14 @@ def make_plan(scene: Scene) -> Plan:
     n_states = N + len(scene.elastomer.branches) - len(relaxed_idx) + 2 + (7 if ledger else 0)
     if a.linear_solver != "auto":
         storage, why = a.linear_solver, "scene analysis.linear_solver"
-    elif n_states <= DENSE_MAX_STATES:
-        storage, why = "dense", f"{n_states} states <= {DENSE_MAX_STATES}"
+    elif n_states <= BAND_MIN_STATES:
+        storage, why = "dense", f"{n_states} states <= {BAND_MIN_STATES}: the exact Newton matrix costs nothing"
+    elif a.kind != "transient" and n_states <= DENSE_MAX_STATES:
+        storage, why = "dense", (f"{n_states} states <= {DENSE_MAX_STATES}: a period map's fixed point is sought to "
+                                 "rtol, the exact Newton matrix keeps its iterates smooth")
+    elif ledger and n_states <= DENSE_MAX_STATES:
+        storage, why = "dense", (f"{n_states} states <= {DENSE_MAX_STATES} with the ledger: its Newton entries "
+                                 "(dense only) keep its iterates in step with the charges")
     else:
         storage, why = "band", (f"{n_states} states: half-bandwidth {NEWTON_HALF_BANDWIDTH} (the line, stretch and "
                                 "rate), off-band coupling dropped")

@@ -467,3 +467,33 @@ def test_tridiagonal_newton_band_costs_no_steps_even_with_a_fast_branch(tau0):
             ratio = tri.stats["residual_evaluations"] / block.stats["residual_evaluations"]
             assert ratio < 1.2, (rtol, ratio)
             assert np.max(np.abs(tri["stretch"] - block["stretch"])) < 300 * rtol * np.ptp(block["stretch"])
+
+
+def test_jacobian_storage_band_without_the_ledger_dense_with_it():
+    """Without the ledger the plan takes band storage from BAND_MIN_STATES states (vhb_sine at N = 64, 69
+    states): within 1.3x dense's residual evaluations, to the same stretch and current within the tolerance's
+    reach. With the ledger (vhb_step, 20 states) it keeps dense: on band the ledger's Newton iterates lag the
+    charges (its rows' entries are dense only) and IDA takes over twice the steps."""
+    from dynsim import builtin
+    from dynsim.plan import BAND_MIN_STATES
+
+    def pair(scene):
+        out = {}
+        for st in ("auto", "dense", "band"):
+            sim = Simulation(scene.replace(analysis={"linear_solver": st}))
+            out[st] = (sim.plan.storage, sim.run())
+        return out
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        sine = builtin.load("vhb_sine").replace(analysis={"segments": 64, "ledger": False, "rtol": 1e-6,
+                                                          "t_end_s": 0.05, "output_grid": "uniform"})
+        r = pair(sine)
+        assert r["auto"][0] == "band" and r["auto"][1].system.n > BAND_MIN_STATES
+        band, dense = r["band"][1], r["dense"][1]
+        assert band.stats["residual_evaluations"] < 1.3 * dense.stats["residual_evaluations"]
+        for q in ("stretch", "current_A"):
+            assert np.max(np.abs(band[q] - dense[q])) < 100 * 1e-6 * np.ptp(dense[q]), q
+        r = pair(builtin.load("vhb_step"))
+        assert r["auto"][0] == "dense"
+        assert r["band"][1].stats["steps"] > 2 * r["dense"][1].stats["steps"]
