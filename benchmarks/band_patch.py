@@ -1,5 +1,5 @@
 """A benchmark-only monkeypatch of dynsim's compiled path: the Newton matrix's half-bandwidth
-(``dynsim.ida_direct._Solver`` uses ``system.K + 2``), to measure what a narrower band would save. Not a
+(``dynsim.ida_direct._Solver`` uses ``system.newton_band``, 1 since the second pass; K + 2 before), to measure what a narrower band would save. Not a
 change of dynsim: :func:`half_bandwidth` rebuilds ``_Solver.__init__`` from its source with the one expression
 replaced, and restores it on exit."""
 

@@ -25,15 +25,16 @@ from .solve import Tolerances
 from .system import NEWTON_HALF_BANDWIDTH, DeaSystem
 
 # Jacobian storage (benchmarks/RESULTS.md, "Speed at equal error, second pass"). Dense is the exact Newton
-# matrix, with the ledger rows' entries; band (tridiagonal, system.NEWTON_HALF_BANDWIDTH) drops the Maxwell row,
-# the stretch column and the ledger rows' coupling, and scales linearly. Measured on vhb_sine and the reference
-# scene without the ledger: band 1.0-1.3x faster than dense at 19-37 states, 1.2-1.7x at 67-69, 1.7-2.6x at
-# 131-140, for the same errors. With the ledger, band lets the ledger's Newton iterates lag the charges and IDA
-# can thrash (a Jacobian per step): vhb_sine at N = 64, rtol 1e-5, 1.5-2.4x the steps at a feed drop of 4e-4,
-# 16x at 4e-6; vhb_step (N = 8, drop 0.14) 4.3x: dense up to DENSE_MAX_STATES there, band above (an n x n
-# matrix is no option there, and the thrash is open). A large-signal analysis's
-# periodic steady state (analysis.frequency) iterates the period map to rtol: on band storage vhb_small_signal
-# at 50 Hz missed analysis.periodic_tol in 200 periods (3.1e-6 > 1e-6; dense: 185 periods): dense there too.
+# matrix, with the ledger rows' entries; band (tridiagonal, system.NEWTON_HALF_BANDWIDTH) drops the Maxwell
+# row, the stretch column and the ledger rows' coupling, and scales linearly. Measured on vhb_sine and the
+# reference scene without the ledger: band 1.0-1.3x faster than dense at 19-37 states, 1.2-1.7x at 67-69,
+# 1.7-2.6x at 131-140, for the same errors. With the ledger, band lets the ledger's Newton iterates lag the
+# charges and IDA can thrash (a Jacobian per step): vhb_sine at N = 64, rtol 1e-5, 1.3-2.1x the steps at a
+# feed drop of 4e-4, 2.9x at 4e-5, 16x at 4e-6; vhb_step (N = 8, drop 0.14) 4.3x: dense up to
+# DENSE_MAX_STATES there, band above (an n x n matrix is no option; the thrash is open there). A large-signal
+# analysis's periodic steady state (analysis.frequency) iterates the period map to rtol: on band storage
+# vhb_small_signal at 50 Hz missed analysis.periodic_tol in 200 periods (3.1e-6 > 1e-6; dense: 1e-6 in 185):
+# dense there too.
 DENSE_MAX_STATES = 130
 BAND_MIN_STATES = 16  # below, dense costs nothing and is exact (a lumped film's stress-charge coupling too)
 # below this feed drop (fraction of the drive voltage) the terminal current is the rate of the total charge
