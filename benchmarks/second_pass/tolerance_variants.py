@@ -19,6 +19,13 @@ def variant_sim(scene, v):
     if "keep" in v:
         sim.tolerances = Tolerances(scene.analysis.rtol, sim.tolerances.atol)
     for part in v.split("+"):
+        if part.startswith("lam="):  # the stretch-like states' atol: x rtol x the plan's swing (the plan: 0.1)
+            import numpy as np
+            x = float(part[4:]); s = sim.system; atol = np.array(sim.tolerances.atol)
+            f = x / 0.1
+            atol[s.iL] *= f; atol[s.sX] *= f
+            if s.iW is not None: atol[s.iW] *= f
+            sim.tolerances = Tolerances(sim.tolerances.rtol, atol)
         if part.startswith("frac="):
             x = float(part[5:]); r = scene.analysis.rtol
             sim.tolerances = Tolerances(min(r, max(sim.tolerances.rtol, x * r)), sim.tolerances.atol)
