@@ -11,23 +11,35 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import fidelity as fid
-from .analysis.quasistatic import solve_quasistatic
+from .analysis.quasistatic import QuasiStaticResult, solve_quasistatic
 from .errors import SceneError
 from .fidelity import DEFAULT_TARGET, FidelityWarning
 from .scene import Scene
 from .solve import Tolerances
-from .system import DeaSystem
+from .system import NEWTON_HALF_BANDWIDTH, DeaSystem
 
-# measured (benchmarks/RESULTS.md): dense and band cost the same up to N ~ 128; dense is the exact Newton
-# matrix, band drops the Maxwell row and stretch column outside the band and scales linearly
+# Jacobian storage (benchmarks/RESULTS.md, "Speed at equal error, second pass"). Dense is the exact Newton
+# matrix, with the ledger rows' entries; band (tridiagonal, system.NEWTON_HALF_BANDWIDTH) drops the Maxwell
+# row, the stretch column and the ledger rows' coupling, and scales linearly. Measured on vhb_sine and the
+# reference scene without the ledger: band 1.0-1.3x faster than dense at 19-37 states, 1.2-1.7x at 67-69,
+# 1.7-2.6x at 131-140, for the same errors. With the ledger, band lets the ledger's Newton iterates lag the
+# charges and IDA can thrash (a Jacobian per step): vhb_sine at N = 64, rtol 1e-5, 1.3-2.1x the steps at a
+# feed drop of 4e-4, 2.9x at 4e-5, 16x at 4e-6; vhb_step (N = 8, drop 0.14) 4.3x: dense up to
+# DENSE_MAX_STATES there, band above (an n x n matrix is no option; the thrash is open there). A large-signal
+# analysis's periodic steady state (analysis.frequency) iterates the period map to rtol: on band storage
+# vhb_small_signal at 50 Hz missed analysis.periodic_tol in 200 periods (3.1e-6 > 1e-6; dense: 1e-6 in 185):
+# dense there too.
 DENSE_MAX_STATES = 130
+BAND_MIN_STATES = 16  # below, dense costs nothing and is exact (a lumped film's stress-charge coupling too)
 # below this feed drop (fraction of the drive voltage) the terminal current is the rate of the total charge
-CURRENT_DROP_RATE_OF_CHARGE = 1e-2
+# (``Plan.tolerances``: as accurate as the link current up to here, measured)
+CURRENT_DROP_RATE_OF_CHARGE = 1e-1
 # IDA cannot be asked for more than this relative accuracy on a double-precision state
 _RTOL_FLOOR = 1e-12
 
@@ -97,9 +109,7 @@ class Plan:
         R_sq0, _ = system.sheet(system.lam0, system.lam0)
         R_line0, _ = system.line.line_resistance(R_sq0, 0.0, system.lam0)
         R_feed = system.port.R_s + system.line.share[0] * R_line0
-        d = scene.drive
-        t_drive = {"sine": 1 / (2 * math.pi * d.frequency_Hz), "square": d.rise_s, "step": d.rise_s,
-                   "ramp": d.rise_s, "staircase": d.rise_s}.get(d.waveform, a.t_end_s / 100.0)
+        t_drive = _drive_time(scene)
         tau = max((system.port.R_s + R_line0) * C_tot, t_drive)
         I_scale = C_tot * V_peak / tau
         atol_i = a.atol_current_A or rtol * I_scale
@@ -107,20 +117,40 @@ class Plan:
         stiff = float(mech.elastic_stiffness(system.lam0)) + sum(mu for mu, _, _ in system.branches) * 4.0
         omega = max(math.sqrt(max(stiff, 1.0) / mech.inertia), 2 * math.pi / a.t_end_s)
         E_scale = 0.5 * C_tot * V_peak**2
-        # IDA's weights are rtol |y| + atol with one scalar rtol. The segment charges sit at kilovolts while the
-        # current is their small difference from the source (STACK-NOTES pitfall 2): rtol |u| would swamp the
-        # current target, so IDA's rtol is lowered until it no longer does. The stretch-like states are
-        # offsets from rest (|y| small), so their atol keeps governing them; the ledger is governed by its
-        # atol at the user's rtol.
-        # Without the ledger IDA's rtol stops at 1e-3 rtol: below a feed drop of 1e-3 the terminal current is
-        # the rate of the total charge, which does not need the link current resolved. The ledger's source
-        # power v_s i0 does use the link current (v_s - v_1) / (R_s + r_1): stopped there, the charges' weight
+        # The terminal current: the link current (v_s - v_1) / R_feed loses digits to cancellation when the feed
+        # drop is a small fraction of the node voltage; the rate of the total charge, from IDA's interpolated
+        # derivative, does not. Measured (benchmarks/RESULTS.md, "Speed at equal error, second pass"): at drops of
+        # 2e-3 the rate is 30-230x the more accurate; at 0.009-0.11 (vhb_sine with the feed resistance varied,
+        # rtol 1e-3 - 1e-6) 0.5-1.05x the link current's error, and cheaper to read (no line reductions); at
+        # 0.22 up to 1.6x worse; and worse at a current limiter's knee (the limiter takes up the drop). A breakdown channel's current leaves the film itself: the charge's rate is not the
+        # terminal's.
+        drop = R_feed * C_tot / tau
+        if drop < CURRENT_DROP_RATE_OF_CHARGE and system.port.I_lim is None and system.breakdown is None:
+            self.current_output = "rate_of_charge"
+            why = f"feed drop ~{drop:.2g} of the drive (< {CURRENT_DROP_RATE_OF_CHARGE:g}): no cancellation"
+        else:
+            self.current_output = "link"
+            why = ("current limiter" if system.port.I_lim is not None else "breakdown channels"
+                   if system.breakdown is not None else f"feed drop ~{drop:.2g} of the drive")
+        current_why = why
+        # IDA's weights are rtol |y| + atol with one scalar rtol. The stretch-like states are offsets from rest
+        # (|y| small), so their atol governs them; the segment charges sit at kilovolts, and the current is their
+        # small difference from the source (STACK-NOTES pitfall 2): rtol |u| would swamp the current target, so
+        # IDA's rtol is lowered until it no longer does (atol_v / V_peak ~ rtol x the feed drop). The rate of
+        # the total charge needs it too: it is IDA's interpolated derivative of the charges, whose error is
+        # theirs over the step (measured: examples/quasi_static_ac.toml, a 0.1 Hz drive at a drop of 9e-5, with
+        # IDA at the user's rtol 1e-6: a current error of 4.4e-4 of its peak, 440 rtol; vhb_sine at N = 512, 15
+        # % fewer residual evaluations at equal error, at N = 64 none fewer: not kept).
+        # Without the ledger IDA's rtol stops at 1e-3 rtol. The ledger reads the link current (v_s - v_1) /
+        # (R_s + r_1) in its source power v_s i0 and its feed dissipation: stopped there, the charges' weight
         # (1e-3 rtol |u|) allowed a link-current error of 1e-3 rtol V / R_feed, 130 x the current target
         # (vhb_sine at 10 ohm, 1 ohm/sq), and the ledger closed only to 70 x rtol there (7e-5 at rtol 1e-6;
         # 2e-2 at rtol 1e-4 with the feed at 0 ohm). With the ledger IDA's rtol goes down to the current
         # target, bounded by double precision.
         floor = _RTOL_FLOOR if self.ledger else max(_RTOL_FLOOR, 1e-3 * rtol)
         rtol_ida = min(rtol, max(atol_v / V_peak, floor))
+        rtol_why = ("IDA's rtol: voltage atol / peak voltage" + ("" if self.ledger else ", at least 1e-3 rtol")
+                    if rtol_ida < rtol else "IDA at rtol")
         atol = np.empty(system.n)
         atol[system.iL] = atol_lam
         if system.iW is not None:
@@ -129,22 +159,11 @@ class Plan:
         atol[system.sU] = atol_v
         atol[system.sQ] = 0.01 * rtol * E_scale
         self.decisions.append(Decision("tolerances", f"rtol {rtol:g} (IDA {rtol_ida:.3g})",
-                                       f"atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
+                                       f"{rtol_why}; atol: stretch {atol_lam:.3g}, voltage {atol_v:.3g} V "
                                        f"(current target {atol_i:.3g} A through {R_feed:.3g} ohm), "
                                        f"energy {0.01 * rtol * E_scale:.3g} J"))
-        # The terminal current: the link current (v_s - v_1) / R_feed loses digits to cancellation when the feed
-        # drop is a small fraction of the node voltage; the rate of the total charge, from IDA's interpolated
-        # derivative, does not (measured: 30-230x more accurate at a drop of 2e-3, 0.4-1.9x at 2e-2 to 0.14,
-        # and worse at a current limiter's knee, where the limiter takes up the drop).
-        drop = R_feed * C_tot / tau
-        if drop < CURRENT_DROP_RATE_OF_CHARGE and system.port.I_lim is None:
-            self.current_output = "rate_of_charge"
-            why = f"feed drop ~{drop:.2g} of the drive: the link current would cancel digits"
-        else:
-            self.current_output = "link"
-            why = "current limiter" if system.port.I_lim is not None else f"feed drop ~{drop:.2g} of the drive"
         self.decisions.append(Decision("terminal current", "rate of total charge" if self.current_output ==
-                                       "rate_of_charge" else "link current", why))
+                                       "rate_of_charge" else "link current", current_why))
         # The ledger's source energy (docs/ledger.md): the quadrature of v_s i0 carries the port current's error,
         # which IDA holds to a derivative's accuracy (~ the voltage error over R_feed); by parts, [v_s Q] -
         # int Q dv_s, carries the charge's (~ C_tot x the voltage error) over each swing of the drive. By parts
@@ -167,6 +186,13 @@ class Plan:
         tau_fast = R_feed * system.C0 if R_feed > 0 else a.t_end_s
         self.first_step = min(1e-3 * tau_fast, 1e-6 * a.t_end_s)
         return Tolerances(rtol_ida, atol)
+
+
+def _drive_time(scene: Scene) -> float:
+    """The drive's time scale [s]: a sine's 1/(2 pi f), an edge's rise, else 1 % of the run."""
+    d = scene.drive
+    return {"sine": 1 / (2 * math.pi * d.frequency_Hz), "square": d.rise_s, "step": d.rise_s,
+            "ramp": d.rise_s, "staircase": d.rise_s}.get(d.waveform, scene.analysis.t_end_s / 100.0)
 
 
 FIDELITIES = ("scene", "auto")
@@ -201,6 +227,36 @@ def _quasistatic_view(scene: Scene) -> Scene:
     view.analysis = dataclasses.replace(scene.analysis, kind="quasistatic", voltage_max_V=None,
                                         points=PLAN_CURVE_POINTS)
     return view
+
+
+# the relaxed curves of the last mechanical parameters seen: a sweep over drive settings, or a Simulation built
+# again for the same film, shares one (~1 ms each, brentq on the folds); the curve is read only
+_CURVES: OrderedDict = OrderedDict()
+_CURVES_KEPT = 32
+
+
+def _relaxed_curve(scene: Scene, mech) -> QuasiStaticResult:
+    """:func:`solve_quasistatic` of ``scene``'s relaxed film, cached per mechanical parameters: the curve
+    depends on :class:`~dynsim.mechanics.Mechanics` (which holds everything it reads of the device, elastomer,
+    electrodes, load and membrane), the clamp stretch of the blocking stress and the memory limit, not on the
+    drive, the line or the viscous branches (relaxed: they carry no stress). Its arrays are made read-only."""
+    import dataclasses
+
+    params = tuple(v.name if f.name == "mode" else v for f in dataclasses.fields(mech) for v in (getattr(mech, f.name),))
+    ld = scene.load
+    key = (params, ld.kind, ld.stretch if ld.kind == "clamp" else None, scene.analysis.memory_limit_bytes)
+    qs = _CURVES.get(key)
+    if qs is None:
+        qs = solve_quasistatic(_quasistatic_view(scene))
+        for v in vars(qs).values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+        _CURVES[key] = qs
+        if len(_CURVES) > _CURVES_KEPT:
+            _CURVES.popitem(last=False)
+    else:
+        _CURVES.move_to_end(key)
+    return qs
 
 
 def _edge_rise(scene: Scene) -> float | None:
@@ -361,7 +417,7 @@ def make_plan(scene: Scene) -> Plan:
     mech = Mechanics.from_scene(scene)
     waveform = Waveform(scene.drive)
 
-    qs = solve_quasistatic(_quasistatic_view(scene))
+    qs = _relaxed_curve(scene, mech)
     pull_in = qs.emi.stretch if qs.emi is not None else None
     lam0 = (scene.load.stretch if scene.load.kind == "clamp" else float(scene.load.stretches[0])) if prescribed \
         else qs.rest_stretch
@@ -604,10 +660,17 @@ def make_plan(scene: Scene) -> Plan:
     n_states = N + len(scene.elastomer.branches) - len(relaxed_idx) + 2 + (7 if ledger else 0)
     if a.linear_solver != "auto":
         storage, why = a.linear_solver, "scene analysis.linear_solver"
-    elif n_states <= DENSE_MAX_STATES:
-        storage, why = "dense", f"{n_states} states <= {DENSE_MAX_STATES}"
+    elif n_states <= BAND_MIN_STATES:
+        storage, why = "dense", f"{n_states} states <= {BAND_MIN_STATES}: the exact Newton matrix costs nothing"
+    elif a.kind != "transient" and n_states <= DENSE_MAX_STATES:
+        storage, why = "dense", (f"{n_states} states <= {DENSE_MAX_STATES}: a period map's fixed point is sought to "
+                                 "rtol, the exact Newton matrix keeps its iterates smooth")
+    elif ledger and n_states <= DENSE_MAX_STATES:
+        storage, why = "dense", (f"{n_states} states <= {DENSE_MAX_STATES} with the ledger: its Newton entries "
+                                 "(dense only) keep its iterates in step with the charges")
     else:
-        storage, why = "band", f"{n_states} states: banded line + mechanics, off-band coupling dropped"
+        storage, why = "band", (f"{n_states} states: half-bandwidth {NEWTON_HALF_BANDWIDTH} (the line, stretch and "
+                                "rate), off-band coupling dropped")
     decisions.append(Decision("Jacobian", storage, why))
     decisions.append(_bdf_order(a.max_order))
 

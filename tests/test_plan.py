@@ -361,3 +361,139 @@ def test_line_stretch_estimate_on_a_switched_on_inertial_film_falls_with_n():
         measured = np.max(np.abs(run(N)["stretch"] - ref["stretch"])) / np.ptp(ref["stretch"])
         line = next(d for d in make_plan(reference_scene(N)).decisions if d.what == "electrode line")
         assert measured <= 1.5 * line.stretch_error <= 45.0 * measured, (N, measured, line.stretch_error)
+
+
+# -- the plan's set-up costs (issue 12 item 5): the shortcuts must not change what it decides -----------------
+def test_long_ladder_by_matrix_power_is_the_continued_fraction():
+    """Above ``_LADDER_POWER_MIN`` segments the ladder's impedance at complex frequencies is the Moebius map of
+    one segment raised to the (N - 1)-th power by squaring: it is the ladder the continued fraction defines
+    (to round-off, over the Laplace inversion's contour, where the real part of s changes sign), and at the
+    drive frequency it converges to the exact line as 1/N^2."""
+    R, C = 2e6, 2e-9
+    t = np.geomspace(1e-3 * R * C / 1024**2, 30 * R * C, 40)
+    s = fid._TALBOT_DELTA[None, :] / t[:, None]
+    for N in (fid._LADDER_POWER_MIN, 100, 1024):
+        yc, Z = s * C / N, 1.0 / (s * C / N)
+        for _ in range(N - 1):
+            Z = 1.0 / (yc + 1.0 / (R / N + Z))
+        Z = R / (2 * N) + Z
+        assert np.max(np.abs(fid._ladder_impedance_s(s, R, C, N, False) / Z - 1.0)) < 1e-11, N
+    w = np.array([2j * math.pi * 5e3])
+    exact = fid._line_impedance_s(w, R, C)
+    e = [abs(fid._ladder_impedance_s(w, R, C, N, False)[0] / exact[0] - 1) for N in (256, 512, 1024)]
+    assert e[0] / e[1] == pytest.approx(4.0, rel=0.02) and e[1] / e[2] == pytest.approx(4.0, rel=0.02)
+
+
+def test_cached_relaxed_curve_follows_the_film():
+    """The plan's relaxed curve is cached per mechanical parameters: a plan built again gives the same swing
+    and pull-in as the uncached :func:`solve_quasistatic`, and a film that differs only in its modulus or its
+    prestretch gets its own curve, whatever was planned before."""
+    from dynsim.analysis.quasistatic import solve_quasistatic
+    from dynsim.blocks.drive import Waveform
+    from dynsim.mechanics import Mechanics
+    from dynsim.plan import _quasistatic_view, _swing
+
+    base = _film(f=50.0)
+    soft = base.replace(elastomer={"shear_modulus_Pa": 30e3})
+    swings = []
+    for sc in (base, soft, base, soft.replace(drive={"bias_V": 4000.0}), base.replace(load={"prestretch": 1.5})):
+        p = make_plan(sc)
+        qs = solve_quasistatic(_quasistatic_view(sc))
+        assert p.stretch_swing == _swing(sc, qs, Mechanics.from_scene(sc), Waveform(sc.drive), False)
+        assert p.pull_in_stretch == (qs.emi.stretch if qs.emi is not None else None)
+        swings.append(p.stretch_swing)
+    assert len(set(swings)) == 4  # the two moduli, the lower bias and the prestretch
+
+
+@pytest.mark.parametrize("R_s", [1e5, 2.2e5])
+def test_rate_of_charge_below_the_drop_threshold_is_as_accurate_as_the_link_current(R_s):
+    """vhb_sine's feed (a drop of ~0.04 of the drive at 100 kOhm, ~0.09 at 220 kOhm: below
+    ``CURRENT_DROP_RATE_OF_CHARGE``): the plan reads the terminal current as the rate of the total charge, and
+    on the same trajectory (the tolerances do not depend on the formula) that is within 1.3x of the link
+    current's error against a tight run, at a loose and a moderate rtol; a drop above the threshold keeps the
+    link current."""
+    from dynsim import builtin
+    from dynsim.plan import CURRENT_DROP_RATE_OF_CHARGE
+
+    def sc(rtol, R=R_s):
+        return builtin.load("vhb_sine").replace(
+            drive={"series_resistance_ohm": R}, events={"pull_in": "off", "gent_lock": "off"},
+            analysis={"rtol": rtol, "t_end_s": 0.05, "ledger": False, "output_grid": "uniform",
+                      "output_points": 1001})
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        ref = Simulation(sc(1e-10)).run()
+        late = ref.t >= 0.2 * ref.t[-1]
+        amp = 0.5 * np.ptp(ref["current_A"][late])
+        for rtol in (1e-3, 1e-5):
+            rate, link = Simulation(sc(rtol)), Simulation(sc(rtol))
+            assert rate.plan.current_output == "rate_of_charge"
+            link.plan.current_output = "link"
+            e_rate, e_link = (np.max(np.abs(s.run()["current_A"] - ref["current_A"])[late]) / amp
+                              for s in (rate, link))
+            assert e_rate <= 1.3 * e_link, (rtol, e_rate, e_link)
+        above = Simulation(sc(1e-3, R=10 * R_s))
+        drop = float(next(d for d in above.plan.decisions if d.what == "terminal current").reason.split("~")[1].split()[0])
+        assert drop > CURRENT_DROP_RATE_OF_CHARGE and above.plan.current_output == "link"
+
+
+@pytest.mark.parametrize("tau0", [None, 1e-5])
+def test_tridiagonal_newton_band_costs_no_steps_even_with_a_fast_branch(tau0):
+    """Band storage (n > DENSE_MAX_STATES) keeps the Newton matrix tridiagonal (NEWTON_HALF_BANDWIDTH = 1),
+    dropping the branches' coupling to the stretch that half-bandwidth K + 2 kept: on vhb_sine at N = 160
+    (branches of 0.6-61 s, and moved to 10 us - 10 ms, faster than the steps) it takes the residual evaluations
+    of the whole mechanical block within 20 % (the step counts' own scatter), at rtol 1e-4 and 1e-6, to the
+    same stretch within the tolerance's reach (the residual is exact either way)."""
+    from dynsim import builtin
+    from dynsim.system import NEWTON_HALF_BANDWIDTH
+
+    s = builtin.load("vhb_sine").replace(events={"pull_in": "off", "gent_lock": "off"}, analysis={
+        "segments": 160, "t_end_s": 0.05, "ledger": False, "output_grid": "uniform", "output_points": 501})
+    if tau0 is not None:
+        s = s.replace(elastomer={"branches": [{"shear_modulus_Pa": b.shear_modulus_Pa, "lock_Jm": b.lock_Jm,
+                                               "relaxation_time_s": tau0 * 10**k}
+                                              for k, b in enumerate(s.elastomer.branches)]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        for rtol in (1e-4, 1e-6):
+            out = {}
+            for hb in (NEWTON_HALF_BANDWIDTH, len(s.elastomer.branches) + 2):
+                sim = Simulation(s.replace(analysis={"rtol": rtol}))
+                assert sim.plan.storage == "band" and sim.system.newton_band == NEWTON_HALF_BANDWIDTH
+                sim.system.newton_band = hb
+                out[hb] = sim.run()
+            tri, block = out[NEWTON_HALF_BANDWIDTH], out[len(s.elastomer.branches) + 2]
+            ratio = tri.stats["residual_evaluations"] / block.stats["residual_evaluations"]
+            assert ratio < 1.2, (rtol, ratio)
+            assert np.max(np.abs(tri["stretch"] - block["stretch"])) < 300 * rtol * np.ptp(block["stretch"])
+
+
+def test_jacobian_storage_band_without_the_ledger_dense_with_it():
+    """Without the ledger the plan takes band storage from BAND_MIN_STATES states (vhb_sine at N = 64, 69
+    states): within 1.3x dense's residual evaluations, to the same stretch and current within the tolerance's
+    reach. With the ledger (vhb_step, 20 states) it keeps dense: on band the ledger's Newton iterates lag the
+    charges (its rows' entries are dense only) and IDA takes over twice the steps."""
+    from dynsim import builtin
+    from dynsim.plan import BAND_MIN_STATES
+
+    def pair(scene):
+        out = {}
+        for st in ("auto", "dense", "band"):
+            sim = Simulation(scene.replace(analysis={"linear_solver": st}))
+            out[st] = (sim.plan.storage, sim.run())
+        return out
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fid.FidelityWarning)
+        sine = builtin.load("vhb_sine").replace(analysis={"segments": 64, "ledger": False, "rtol": 1e-6,
+                                                          "t_end_s": 0.05, "output_grid": "uniform"})
+        r = pair(sine)
+        assert r["auto"][0] == "band" and r["auto"][1].system.n > BAND_MIN_STATES
+        band, dense = r["band"][1], r["dense"][1]
+        assert band.stats["residual_evaluations"] < 1.3 * dense.stats["residual_evaluations"]
+        for q in ("stretch", "current_A"):
+            assert np.max(np.abs(band[q] - dense[q])) < 100 * 1e-6 * np.ptp(dense[q]), q
+        r = pair(builtin.load("vhb_step"))
+        assert r["auto"][0] == "dense"
+        assert r["band"][1].stats["steps"] > 2 * r["dense"][1].stats["steps"]
