@@ -35,7 +35,7 @@ def main() -> None:
         name, N = spec.split(":")
         case = Case(name, int(N), ledger=False)
         ref = Reference(case) if int(N) <= 512 else None
-        default = case.sim.system.K + 2
+        default = case.sim.system.newton_band
         cfg = [(r, b or default) for r in a.rtols for b in a.bands]
         runs = {c: case.dynsim(c[0], "compiled") for c in cfg}
         best, out = {}, {}

@@ -47,7 +47,7 @@ def main() -> None:
             sim = Simulation(reference_scene(N, 1e-6).replace(**CASES[case]))
             ref, direct = sim.run(solver="scikit"), sim.run(solver="compiled")  # warm-up; the same to the bit
             a, b = ref.solution, direct.solution
-            if not (np.array_equal(a.t, b.t) and np.array_equal(a.y, b.y) and np.array_equal(a.yp, b.yp)):
+            if not (np.array_equal(a.t, b.t) and np.array_equal(a.y, b.y) and np.array_equal(a.rates, b.rates)):
                 sys.exit(f"N = {N}, {case}: the two paths disagree")
             steps = direct.stats["steps"]
             times: dict[str, list[float]] = {"scikit": [], "compiled": []}

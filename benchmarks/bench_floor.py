@@ -50,7 +50,7 @@ def floor(Ns, rounds: int) -> list[dict]:
     for N in Ns:
         sim = Simulation(reference_scene(N, 1e-6))
         s, storage = sim.system, sim.plan.storage
-        band = None if storage == "dense" else s.K + 2  # ida_direct._Solver's half-bandwidth
+        band = None if storage == "dense" else s.newton_band  # ida_direct._Solver's half-bandwidth
         t_end = sim.scene.analysis.t_end_s
         _, st = _dynsim_run(sim)  # warm-up
         f = 200.0

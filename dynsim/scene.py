@@ -185,8 +185,10 @@ class Analysis:
                                  doc="ladder: N midpoint segments; lumped: one segment with R/3 (needs segments = 1)")
     ledger: bool = param(True, doc="transient: integrate the energy ledger (MODEL.md section 9)")
     linear_solver: str = param("auto", choices=("auto", "dense", "band"),
-                               doc="Jacobian storage (auto: dense up to 130 states, band above)")
-    max_order: int = param(5, lo=1, hi=5, doc="highest BDF order IDA may use")
+                               doc="Jacobian storage (auto: dense up to 16 states; band above, except up to 130 states with the "
+                                   "ledger or for a large-signal analysis: docs/architecture.md)")
+    max_order: int = param(5, lo=1, hi=5, doc="highest BDF order IDA may use (1, backward Euler: warned, its states "
+                                                       "and ledger miss rtol: docs/ledger.md)")
     max_step_s: float = param(0.0, unit="s", lo=0.0, doc="largest step IDA may take (0: unbounded)")
     atol_stretch: float | None = param(None, lo=0.0, lo_open=True, kind=float,
                                        doc="accuracy target on the stretch (default: rtol x 0.1 x estimated swing)")
