@@ -179,8 +179,8 @@ class Analysis:
     memory_limit_bytes: float = param(2.0 * 2**30, unit="B", lo=1e6, hi=1e15,
                                       doc="refuse a run whose estimated memory exceeds this (transient: the "
                                           "stored rows, every restart edge one, and the Newton matrix: O(n band) "
-                                          "on the band path, n x n dense; quasistatic: the curve points and "
-                                          "curve.csv)")
+                                          "on the compiled band path, n x n dense and on scikit-sundae's band "
+                                          "path; quasistatic: the curve points and curve.csv)")
     electrode_model: str = param("ladder", choices=("ladder", "lumped"),
                                  doc="ladder: N midpoint segments; lumped: one segment with R/3 (needs segments = 1)")
     ledger: bool = param(True, doc="transient: integrate the energy ledger (MODEL.md section 9)")

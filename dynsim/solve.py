@@ -236,12 +236,6 @@ def breakpoint_count(system: DeaSystem, t_end: float) -> tuple[int, str, object]
     return sum(counts.values()), key, value
 
 
-#: Above this many states the scikit-sundae band path gives IDA no ``jacfn``: scikit-sundae hands a ``jacfn``
-#: a dense n x n array even on the band path (8 n**2 bytes: 32 MiB here, 2 GiB at N = 16384), so IDA forms
-#: the band itself by difference quotients (2 band + 2 residuals per Jacobian), in O(n band) memory. The
-#: compiled path writes the analytic band at every size; below this the reference path does too, and the two
-#: trajectories are the same to the bit (tests/test_ida_direct.py).
-SCIKIT_ANALYTIC_BAND_MAX_STATES = 2048
 
 
 def newton_matrix_bytes(n: int, storage: str, band: int, compiled: bool) -> float:
@@ -249,8 +243,10 @@ def newton_matrix_bytes(n: int, storage: str, band: int, compiled: bool) -> floa
 
     scikit-sundae (``compiled`` False) hands ``jacfn`` a dense n x n array on every path, band included
     (measured: the whole array is resident after the first Jacobian; the dense path adds its
-    SUNDenseMatrix: 2 x 8 n**2); above :data:`SCIKIT_ANALYTIC_BAND_MAX_STATES` its band path has no ``jacfn``
-    and no such array. The compiled path (:mod:`dynsim.ida_direct`) writes SUNDIALS' own matrix: 8 n**2
+    SUNDenseMatrix: 2 x 8 n**2). Its band path keeps the analytic band at every size: without ``jacfn`` IDA's
+    difference-quotient band groups the stretch's column (which every charge row sees) with band columns and
+    misattributes its coupling, and the reference scene at 2100 states failed with too much work (the memory
+    guard refuses the n x n array above ``analysis.memory_limit_bytes`` instead). The compiled path (:mod:`dynsim.ida_direct`) writes SUNDIALS' own matrix: 8 n**2
     dense; on the band path a SUNBandMatrix of n columns of ``smu + ml + 1`` entries (its LU needs the upper
     bandwidth ``smu = mu + ml``) plus a pointer per column, O(n band), and no n x n buffer at all."""
     band_bytes = 8.0 * n * (min(n - 1, 2 * band) + band + 2) if storage == "band" else 0.0
@@ -258,7 +254,7 @@ def newton_matrix_bytes(n: int, storage: str, band: int, compiled: bool) -> floa
     if compiled:
         return dense_bytes if storage == "dense" else band_bytes
     if storage == "band":
-        return band_bytes + (dense_bytes if n <= SCIKIT_ANALYTIC_BAND_MAX_STATES else 0.0)
+        return band_bytes + dense_bytes
     return 2.0 * dense_bytes
 
 
@@ -570,9 +566,7 @@ def integrate(system: DeaSystem, t_end: float, tol: Tolerances, storage: str = "
             last_t[1] += 1
         residual(t, y, yp, res)
 
-    jacfn, extra = _jacfn_factory(system, storage)
-    if storage == "band" and system.n > SCIKIT_ANALYTIC_BAND_MAX_STATES:
-        jacfn = None  # IDA's own difference-quotient band: no n x n array (SCIKIT_ANALYTIC_BAND_MAX_STATES)
+    jacfn, extra = _jacfn_factory(system, storage)  # the analytic band at every size (newton_matrix_bytes)
     window = budget_window(t_end, max_outputs)
     # IDA fails when max_num_steps steps have not reached the next output: one more is "more than the budget"
     options = dict(rtol=tol.rtol, atol=tol.atol, jacfn=jacfn, max_order=max_order, max_num_steps=max_num_steps + 1,

@@ -210,9 +210,9 @@ def test_unmapped_ida_flag_is_translated():
 
 # -- memory (issue 13 item 3) -----------------------------------------------------------------------------
 @pytest.mark.parametrize("changes, solver, key", [
-    # neither path stores an n x n matrix on the band path (it would be 74.5 GiB): what is too large are
-    # 1000 rows of 1e5 states
-    ({"analysis": {"segments": 100000}}, "scikit", "analysis.output_points"),
+    # the compiled band path stores no n x n matrix: what is too large are 1000 rows of 1e5 states; scikit-
+    # sundae hands its band Jacobian as an n x n array (74.5 GiB here), the largest item, named by the segments
+    ({"analysis": {"segments": 100000}}, "scikit", "analysis.segments"),
     ({"analysis": {"segments": 100000}}, "compiled", "analysis.output_points"),
     ({"analysis": {"output_points": 10**7}}, None, "analysis.output_points"),
     ({"drive": {"waveform": "square", "frequency_Hz": 1e9}, "analysis": {"t_end_s": 1.0}}, None, "drive.frequency_Hz"),
@@ -229,33 +229,37 @@ def test_oversized_runs_are_refused_fast_naming_the_key(changes, solver, key):
     assert "memory_limit_bytes" in str(err.value) or "restart edges" in str(err.value)
 
 
-def test_a_large_band_scene_off_the_compiled_path_holds_no_dense_matrix():
-    """A user drive function has no compiled twin, so its band scene runs on scikit-sundae, which hands a
-    Jacobian callback a dense n x n array: above SCIKIT_ANALYTIC_BAND_MAX_STATES IDA forms the band itself
-    (difference quotients). Its peak traced memory stays far below one n x n array, and it follows the
-    compiled path on the same drive as a sine to the tolerance's scale."""
+def test_a_large_band_scene_off_the_compiled_path_converges_and_its_dense_buffer_is_estimated():
+    """A user drive function has no compiled twin, so its band scene runs on scikit-sundae, which hands the
+    Jacobian callback a dense n x n array. The benchmark scene (a 1 Mohm/sq percolating line, whose charge rows
+    all see the stretch) at 2103 states with its sine as a function: the same work as the compiled path on the
+    compiled sine within 2x and the same stretch and charge to 1e-6 of their swings (IDA's own
+    difference-quotient band, which has no n x n array, groups the stretch's column with band columns:
+    523,388 residuals and 40 s against 1,369 and 0.5 s), and the memory estimate charges the n x n array, so
+    that the guard refuses it above the limit, naming the key."""
     import sys
-    import tracemalloc
-
-    from dynsim.solve import SCIKIT_ANALYTIC_BAND_MAX_STATES
 
     sys.path.insert(0, str(Path(__file__).parent))
-    N = 2 * SCIKIT_ANALYTIC_BAND_MAX_STATES
-    base = builtin.load("vhb_sine").replace(analysis={"segments": N, "t_end_s": 2e-3, "output_points": 21,
-                                                      "output_grid": "uniform", "ledger": False})
-    sc = base.replace(drive={"waveform": "function", "function": "drive_functions:vhb_sine"})
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from reference import reference_scene
+
+    base = reference_scene(2100).replace(analysis={"t_end_s": 2e-3, "output_points": 21})
+    sc = base.replace(drive={"waveform": "function", "function": "drive_functions:reference_sine"})
     sim = Simulation(sc)
     n = sim.system.n
-    assert sim.plan.storage == "band" and n > SCIKIT_ANALYTIC_BAND_MAX_STATES
-    tracemalloc.start()
+    assert sim.plan.storage == "band" and n > 2048
     r = sim.run()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    assert peak < 0.25 * 8.0 * n * n, peak  # the rows (2 x 21 x n x 8 B) and the band, no n x n array
+    assert r.stats.get("solver") != "compiled"
     ref = Simulation(base).run(solver="compiled")  # the analytic band, the same drive as a compiled sine
+    assert r.stats["residual_evaluations"] < 2 * ref.stats["residual_evaluations"], (r.stats, ref.stats)
     for name in ("stretch", "charge_C"):
         swing = np.ptp(ref[name])
-        assert np.max(np.abs(r[name] - ref[name])) < 1e-4 * swing, name
+        assert np.max(np.abs(r[name] - ref[name])) < 1e-6 * swing, name
+    est = memory_estimate(sim.system, "band", 23, compiled=False)
+    assert est["jacobian"] >= 8.0 * n * n
+    with pytest.raises(SceneError) as err:
+        Simulation(sc.replace(analysis={"memory_limit_bytes": 0.5 * 8.0 * n * n})).run()
+    assert err.value.key == "analysis.segments" and "memory_limit_bytes" in str(err.value)
 
 
 def test_quasistatic_points_are_refused_above_the_limit():
