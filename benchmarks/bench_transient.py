@@ -33,7 +33,7 @@ from reference import reference_scene  # noqa: E402
 
 from dynsim.result import TransientResult  # noqa: E402
 from dynsim.simulation import Simulation  # noqa: E402
-from dynsim.solve import Solution  # noqa: E402
+from dynsim.solve import Solution, rates_of  # noqa: E402
 
 GRID = 2001
 NAMES = ["stretch", "current_A"]
@@ -78,7 +78,7 @@ def scipy_solver(sim: Simulation, method: str, rtol: float):
 
 def scipy_outputs(sim, Y, Yp):
     t = np.linspace(0.0, sim.scene.analysis.t_end_s, GRID)
-    fake = Solution(t, Y, Yp, np.full(len(t), sim.system.lam0))
+    fake = Solution(t, Y, rates_of(sim.system, Yp), np.full(len(t), sim.system.lam0))
     res = TransientResult(sim.system, fake, sim.plan)
     return res._evaluate(t, Y, fake.lam_max, NAMES, Yp)
 

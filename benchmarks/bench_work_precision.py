@@ -38,7 +38,7 @@ from dynsim import builtin  # noqa: E402
 from dynsim.result import TransientResult  # noqa: E402
 from dynsim.scene import Scene  # noqa: E402
 from dynsim.simulation import Simulation  # noqa: E402
-from dynsim.solve import Solution  # noqa: E402
+from dynsim.solve import Solution, rates_of  # noqa: E402
 from dynsim.spice.export import SpiceSettings, _default_max_step, transient_deck  # noqa: E402
 from dynsim.spice.ngspice import SpiceResult, run_ngspice  # noqa: E402
 
@@ -85,7 +85,7 @@ class Case:
         self.default_max_step = _default_max_step(self.sim.scene, self.t_end_s)
 
     def outputs(self, t, Y, YP) -> dict:
-        fake = Solution(t, Y, YP, np.full(len(t), self.sim.system.lam0))
+        fake = Solution(t, Y, rates_of(self.sim.system, YP), np.full(len(t), self.sim.system.lam0))
         return TransientResult(self.sim.system, fake, self.sim.plan)._evaluate(t, Y, fake.lam_max, NAMES, YP)
 
     # -- the runners: each returns a zero-argument callable giving (t, {name: values}, stats) ------------

@@ -2,8 +2,9 @@
 
     cd tests && ../.venv/bin/python fuzz_report.py --scenes 200 --seed 1
 
-Each scene ends in one of: ``ran, ledger closed`` (relative residual below 100 x rtol), ``ran, ledger open
-(max_order k)``,
+Each scene ends in one of: ``ran, ledger closed`` (relative residual below 100 x rtol), ``ran at max_order 1
+(warned), ledger at backward Euler's error`` (docs/ledger.md, "BDF order 1"), ``ran, ledger open (max_order k)``
+(a defect at orders 2-5),
 ``stopped by <event>``, ``refused: SceneError``, ``failed: SolverError``, or ``other exception`` (a defect).
 """
 
@@ -41,8 +42,12 @@ def outcome(data: dict) -> str:
     if stops:
         return f"stopped by {stops[0]}"
     ok = ledger["relative_residual"] < max(100 * scene.analysis.rtol, 1e-6)
-    # the BDF order: at orders 1-2 the ledger's quadratures add up their local errors (docs/ledger.md)
-    return "ran, ledger closed" if ok else f"ran, ledger open (max_order {scene.analysis.max_order})"
+    # at BDF order 1 the ledger shows backward Euler's own error, as the states do (docs/ledger.md)
+    if ok:
+        return "ran, ledger closed"
+    if scene.analysis.max_order == 1:
+        return "ran at max_order 1 (warned), ledger at backward Euler's error"
+    return f"ran, ledger open (max_order {scene.analysis.max_order})"
 
 
 def main() -> None:
