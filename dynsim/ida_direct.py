@@ -998,11 +998,7 @@ def _merge_rows(ft, fy, fr, flam, pick, xt, xy, xr, xlam, dt, dy, dr, dlam):
         k -= 1
 
 
-# -- loading: the compiled drivers above load numba's cached code without its first-dispatch cost ------------
-def _install_native_loading():
-    from .native import install
+# -- loading: the dispatchers above load numba's cached code without its first-dispatch cost (dynsim.native)
+from .native import install as _native_install  # noqa: E402  (after every dispatcher is defined)
 
-    install(globals())
-
-
-_install_native_loading()
+_native_install(globals())

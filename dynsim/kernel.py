@@ -825,12 +825,7 @@ def ida_callbacks():
     return _CALLBACKS
 
 
-def _install_native_loading():
-    """The kernel's functions called from Python (``rows`` from dynsim.system, ...) load numba's cached code
-    without numba's first-dispatch cost (:func:`dynsim.native.install`)."""
-    from .native import install
+# -- loading: the dispatchers above load numba's cached code without its first-dispatch cost (dynsim.native)
+from .native import install as _native_install  # noqa: E402  (after every dispatcher is defined)
 
-    install(globals())
-
-
-_install_native_loading()
+_native_install(globals())

@@ -778,11 +778,7 @@ def _failure(system: DeaSystem, flag: int | None, message: str, t: float, y: np.
     return SolverError(f"IDA failed: {what}", t, state, hint)
 
 
-# -- loading: the compiled functions above load numba's cached code without its first-dispatch cost ----------
-def _install_native_loading():
-    from .native import install
+# -- loading: the dispatchers above load numba's cached code without its first-dispatch cost (dynsim.native)
+from .native import install as _native_install  # noqa: E402  (after every dispatcher is defined)
 
-    install(globals())
-
-
-_install_native_loading()
+_native_install(globals())
