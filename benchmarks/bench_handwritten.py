@@ -156,6 +156,7 @@ def table(c: dict) -> str:
 
 def plot(cases: list[dict], path: Path) -> None:
     from matplotlib.figure import Figure  # no pyplot: no global state
+    from matplotlib.ticker import NullFormatter
 
     fig = Figure(figsize=(11, 3.2 * len(cases)), layout="constrained")
     for k, c in enumerate(cases):
@@ -174,8 +175,9 @@ def plot(cases: list[dict], path: Path) -> None:
             ax.axhline(TARGETS[what], color="0.5", lw=0.8, ls=":")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels of a short decade overlap
             ax.set_xlabel("wall time [s]")
-            ax.set_ylabel(f"{what} error")
+            ax.set_ylabel(f"{what} error [of its {'swing' if what == 'stretch' else 'AC amplitude'}]")
             ax.set_title(f"{c['scene']}, N = {c['N']}", fontsize=9, loc="left")
             ax.grid(True, which="both", alpha=0.3)
             if j == 1:

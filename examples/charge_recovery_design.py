@@ -60,9 +60,10 @@ def main(out: Path) -> None:
             Z[PEAK_A.index(i_), INDUCTANCE_H.index(l_)] = e_
         im = ax.pcolormesh(np.array(INDUCTANCE_H) * 1e3, np.array(PEAK_A) * 1e3, Z, shading="nearest",
                            vmin=np.nanmin(eta), vmax=np.nanmax(eta), cmap="viridis")
-        for (r, c), e_ in np.ndenumerate(Z):
+        mid = 0.5 * (np.nanmin(eta) + np.nanmax(eta))
+        for (r, c), e_ in np.ndenumerate(Z):  # dark text on viridis' light end, white on its dark end
             ax.annotate(f"{e_:.3f}", (INDUCTANCE_H[c] * 1e3, PEAK_A[r] * 1e3), ha="center", va="center",
-                        color="w", fontsize=8)
+                        color="k" if e_ > mid else "w", fontsize=8)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("inductance [mH]")
@@ -72,11 +73,14 @@ def main(out: Path) -> None:
     best = int(np.nanargmax(eta))
     cols = [c for c in result.table() if c.startswith("efficiency.mean.losses_J.")]
     names = [c.split(".")[-1].removesuffix("_J") for c in cols]
+    zero = np.ones(len(cols), bool)
     for k, which in enumerate(("percolation", "constant")):
         j = int(np.flatnonzero((law == which) & (L == L[best]) & (I == I[best]))[0])
-        vals = [result.column(c)[j] * 1e6 for c in cols]
+        vals = np.array([result.column(c)[j] * 1e6 for c in cols])
+        zero &= vals <= 0.0
         axes[2].barh(np.arange(len(cols)) + 0.4 * k, vals, height=0.4, label=f"{which} electrodes")
-    axes[2].set_yticks(np.arange(len(cols)) + 0.2, names)
+    # a loss of 0 has no bar on the log axis: say so in its label
+    axes[2].set_yticks(np.arange(len(cols)) + 0.2, [n + " (0)" if z else n for n, z in zip(names, zero)])
     axes[2].set_xscale("log")
     axes[2].set_xlabel("loss per cycle [uJ]")
     axes[2].set_title(f"losses at L = {L[best] * 1e3:g} mH, {I[best] * 1e3:g} mA", fontsize=10)
